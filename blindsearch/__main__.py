@@ -1,0 +1,3 @@
+from blindsearch.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,94 @@
+"""The ``blindsearch`` command line: one sub-command per pipeline stage.
+
+Each stage registers its own sub-commands from a ``commands`` module inside its package
+(``blindsearch/<stage>/commands.py``, a function ``register(subparsers)``), so this file
+only assembles them and owns the exit-code contract:
+
+* 0: success;
+* 2: bad input (one line on stderr naming the file and the place);
+* 1: anything else (one line; set ``BLINDSEARCH_DEBUG=1`` for the traceback).
+
+Stage modules import their heavy dependencies inside the command functions, so
+``blindsearch --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+import traceback
+from collections.abc import Sequence
+
+from blindsearch import __version__
+from blindsearch.errors import BadInput
+
+# Order = the pipeline's order, which is the order of ``blindsearch --help``.
+STAGE_COMMAND_MODULES = (
+    "blindsearch.ingest.commands",
+    "blindsearch.synth.commands",
+    "blindsearch.belief.commands",
+    "blindsearch.models.commands",
+    "blindsearch.control.commands",
+    "blindsearch.viz.commands",
+    "blindsearch.demo",
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse exits 2 on a usage error already; keep its message to one line."""
+
+    def error(self, message: str):  # noqa: D102 - argparse API
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="blindsearch",
+        description=(
+            "Learn search policies from demonstrations made without vision (touch only), "
+            "and run them on a simulated 7-DOF Barrett WAM. Pipeline: ingest or synth -> "
+            "belief -> fit -> rollout -> evaluate; view shows any stage in Rerun."
+        ),
+    )
+    parser.add_argument("--version", action="version", version=f"blindsearch {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in STAGE_COMMAND_MODULES:
+        try:
+            mod = importlib.import_module(name)
+        except ModuleNotFoundError as e:
+            if e.name == name:  # that stage has no commands yet
+                continue
+            raise
+        mod.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "func", None) is None:
+        parser.print_help()
+        return 0
+    try:
+        rc = args.func(args)
+        return 0 if rc is None else int(rc)
+    except BadInput as e:
+        print(f"blindsearch {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("blindsearch: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # noqa: BLE001 - the CLI contract: one line, exit 1
+        if os.environ.get("BLINDSEARCH_DEBUG"):
+            traceback.print_exc()
+        msg = str(e).splitlines()[0] if str(e) else ""
+        print(f"blindsearch {args.command}: internal error: {type(e).__name__}: {msg}",
+              file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
