@@ -1,0 +1,101 @@
+"""The WAM's MJCF against the DH chain it was written from, and the reach of the placement."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from blindsearch.control.wam import (
+    HOME_Q,
+    JOINT_RANGES,
+    LINK_COMS,
+    LINK_INERTIAS,
+    LINK_MASSES,
+    TORQUE_LIMITS,
+    Placement,
+    build_mjcf,
+    dh_frames,
+    dh_tip,
+)
+from blindsearch.scene import Scene
+
+
+@pytest.fixture(scope="module")
+def scene() -> Scene:
+    return Scene.default()
+
+
+@pytest.fixture(scope="module")
+def model(scene):
+    return mujoco.MjModel.from_xml_string(build_mjcf(scene))
+
+
+def _base(scene: Scene) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = Placement().base_position(scene)
+    return T
+
+
+def test_forward_kinematics_matches_dh_chain(scene, model):
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(7)
+    base = _base(scene)
+    tip = model.site("tip").id
+    worst_pos = worst_rot = worst_com = worst_inertia = 0.0
+    for _ in range(200):
+        q = rng.uniform(JOINT_RANGES[:, 0], JOINT_RANGES[:, 1])
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        frames = dh_frames(q, base)
+        for i in range(7):
+            # Body i+1's frame is DH frame i rotated by q_(i+1) about its z (the joint axis):
+            # same origin, same z axis.
+            b = model.body(f"link{i + 1}").id
+            worst_pos = max(worst_pos, np.abs(data.xpos[b] - frames[i][:3, 3]).max())
+            R = data.xmat[b].reshape(3, 3)
+            worst_rot = max(worst_rot, np.abs(R[:, 2] - frames[i][:3, 2]).max())
+            # Link i+1's centre of mass and inertia are given in DH frame i+1.
+            F = frames[i + 1]
+            worst_com = max(worst_com, np.abs(data.xipos[b] - (F[:3, :3] @ LINK_COMS[i]
+                                                              + F[:3, 3])).max())
+            Ixx, Iyy, Izz, Ixy, Ixz, Iyz = LINK_INERTIAS[i]
+            I_dh = np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]])
+            Ri = data.ximat[b].reshape(3, 3)
+            I_world = Ri @ np.diag(model.body_inertia[b]) @ Ri.T
+            worst_inertia = max(worst_inertia,
+                                np.abs(I_world - F[:3, :3] @ I_dh @ F[:3, :3].T).max())
+        # The tool frame = DH frame 7 followed by the tool plate's Rot_x(+pi/2).
+        R_tool = data.site_xmat[model.site("tool").id].reshape(3, 3)
+        worst_rot = max(worst_rot, np.abs(R_tool - frames[-1][:3, :3]).max())
+        worst_pos = max(worst_pos, np.abs(data.site_xpos[tip] - dh_tip(q, 0.15, base)).max())
+    assert worst_pos < 1e-9
+    assert worst_rot < 1e-9
+    assert worst_com < 1e-9
+    assert worst_inertia < 1e-9
+
+
+def test_model_carries_barretts_parameters(model):
+    # Body masses are Barrett's link masses (the probe is a separate body).
+    for i, mass in enumerate(LINK_MASSES):
+        assert model.body_mass[model.body(f"link{i + 1}").id] == pytest.approx(mass)
+    np.testing.assert_allclose(model.actuator_ctrlrange[:, 1], TORQUE_LIMITS)
+    np.testing.assert_allclose(model.jnt_range, JOINT_RANGES)
+    # Inertia tensors: the principal moments are invariant under the frame change.
+    for i in range(7):
+        Ixx, Iyy, Izz, Ixy, Ixz, Iyz = LINK_INERTIAS[i]
+        expected = np.sort(np.linalg.eigvalsh(np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz],
+                                                        [Ixz, Iyz, Izz]])))
+        got = np.sort(model.body_inertia[model.body(f"link{i + 1}").id])
+        np.testing.assert_allclose(got, expected, rtol=1e-6)
+
+
+def test_home_posture_is_probe_down_over_table_centre(scene, model):
+    data = mujoco.MjData(model)
+    data.qpos[:] = HOME_Q
+    mujoco.mj_kinematics(model, data)
+    tip = data.site_xpos[model.site("tip").id]
+    axis = data.site_xmat[model.site("tip").id].reshape(3, 3)[:, 2]
+    # wam7.md: tool down, tip 0.15 m above the table centre (to the quoted 3 decimals).
+    np.testing.assert_allclose(tip, [0.0, 0.0, scene.table_top + 0.15], atol=2e-3)
+    assert np.degrees(np.arccos(-axis[2])) < 0.5
