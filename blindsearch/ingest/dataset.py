@@ -92,7 +92,8 @@ def _frames_table(ep_index: int, frames: pd.DataFrame) -> pd.DataFrame:
 def write_dataset(path: str | Path, episodes: Sequence[EpisodeRecord], *, fps: float,
                   scene: Scene, extra_info: dict[str, Any] | None = None,
                   column_docs: dict[str, dict[str, str]] | None = None,
-                  episodes_per_file: int = EPISODES_PER_FILE) -> Path:
+                  episodes_per_file: int = EPISODES_PER_FILE,
+                  extra_files: dict[str, str] | None = None) -> Path:
     """Write ``episodes`` as a dataset directory at ``path``, atomically.
 
     Parameters
@@ -109,6 +110,9 @@ def write_dataset(path: str | Path, episodes: Sequence[EpisodeRecord], *, fps: f
         Merged into ``info.json`` (e.g. the generator's configuration).
     column_docs : dict, optional
         Schema entries (dtype, unit, description) for extra columns.
+    extra_files : dict, optional
+        ``{relative path: text}`` written inside the dataset before it is moved into place
+        (e.g. ``config.json``), so that they appear atomically with it.
     """
     if not episodes:
         raise ValueError("a dataset needs at least one episode")
@@ -167,6 +171,10 @@ def write_dataset(path: str | Path, episodes: Sequence[EpisodeRecord], *, fps: f
             **(extra_info or {}),
         }
         write_json(tmp / "meta" / "info.json", info)
+        for rel, text in (extra_files or {}).items():
+            target = tmp / rel
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_text(text)
     return path
 
 
