@@ -1,0 +1,158 @@
+"""Rollout view: arm FK against the simulated arm, recording read back and verified."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from blindsearch.scene import Scene
+from blindsearch.viz.recording import read_summary
+from blindsearch.viz.rollout_view import policy_modes, read_rollouts, record_rollout
+
+try:
+    from viz_helpers import assert_verified, rerun_cli  # noqa: F401 (fixture)
+except ImportError:  # tests/ as a package
+    from tests.viz_helpers import assert_verified, rerun_cli  # noqa: F401
+
+N = 40
+TELEPORT_AT = 25
+
+
+def _wam_q(tips: np.ndarray) -> np.ndarray:
+    from blindsearch.control.wam import WamArm
+
+    arm = WamArm(Scene.default())
+    qs = []
+    for p in tips:
+        arm.reset(p)
+        assert np.allclose(arm.tip_position(), p, atol=1e-4)
+        qs.append(arm.q.copy())
+    return np.array(qs)
+
+
+def _trajectory(rng: np.random.Generator, with_q: bool) -> pd.DataFrame:
+    t = np.arange(N) / 100.0
+    tip = np.column_stack([np.linspace(-0.2, -0.1, N), np.linspace(-0.1, 0.1, N),
+                           np.full(N, 0.03)])
+    tip[TELEPORT_AT + 1:] += np.array([0.1, 0.05, 0.0])  # the jump
+    bel = tip.copy()
+    bel[TELEPORT_AT + 1:] -= np.array([0.1, 0.05, 0.0])  # the belief does not know
+    df = pd.DataFrame({"t": t, "x": tip[:, 0], "y": tip[:, 1], "z": tip[:, 2],
+                       "bx": bel[:, 0], "by": bel[:, 1], "bz": bel[:, 2],
+                       "err": np.linalg.norm(bel - tip, axis=1),
+                       "U": np.linspace(-3, -10, N), "H_lower": np.linspace(-4, -11, N),
+                       "sigma_max": np.linspace(0.1, 0.005, N), "ess": 500.0,
+                       "u_scaled": np.linspace(1, 0, N), "reinit": False,
+                       "s_corner": 0.0, "s_edge": 0.0, "s_surface": 1.0, "s_air": 0.0,
+                       "vx": 0.02, "vy": 0.04, "vz": 0.0, "speed": 0.045,
+                       "contact_force": rng.uniform(0, 2, N),
+                       "teleported": np.arange(N) == TELEPORT_AT, "goal_touched": False})
+    qs = _wam_q(tip[[0, N // 2, -1]]) if with_q else np.full((3, 7), np.nan)
+    q = qs[np.minimum(np.arange(N) * 3 // N, 2)]
+    for i in range(7):
+        df[f"q{i}"] = q[:, i]
+    df["mode_weights"] = [np.array([0.7, 0.3, 0.0]) if i % 2 else np.zeros(0) for i in range(N)]
+    return df
+
+
+def _model():
+    from blindsearch.models.mixture import GaussianMixture
+    from blindsearch.models.model import PolicyModel
+
+    rng = np.random.default_rng(5)
+    means = np.column_stack([rng.standard_normal((3, 3)), rng.uniform(-0.2, 0.2, (3, 3)),
+                             rng.uniform(0, 1, (3, 1))])
+    cov = np.stack([np.eye(7) * 0.05 + 0.01 for _ in range(3)])
+    return PolicyModel(GaussianMixture(np.array([0.5, 0.3, 0.2]), means, cov),
+                       u_bounds=(-12.0, 2.0))
+
+
+@pytest.fixture(scope="module")
+def rollout_dir(tmp_path_factory):
+    rng = np.random.default_rng(0)
+    d = tmp_path_factory.mktemp("rollouts") / "gmr"
+    for r, with_q in enumerate((True, False)):
+        run = d / f"run_{r:03d}"
+        run.mkdir(parents=True)
+        _trajectory(rng, with_q).to_parquet(run / "trajectory.parquet", index=False)
+        (run / "summary.json").write_text(json.dumps({"reached": r == 0}))
+    # Particles recorded every 5th step, 200 of them.
+    pt = np.arange(0, N, 5) / 100.0
+    parts = rng.normal(0, 0.05, (len(pt), 200, 3)).astype(np.float32)
+    w = rng.dirichlet(np.ones(200), len(pt)).astype(np.float32)
+    np.savez(d / "run_000" / "particles.npz", t=pt, particles=parts, weights=w)
+    (d / "config.json").write_text(json.dumps({"controller": "gmr"}))
+    return d
+
+
+def test_arm_fk_matches_simulated_tip():
+    from blindsearch.control.wam import WamArm
+    from blindsearch.viz.arm import ArmKinematics
+
+    scene = Scene.default()
+    arm = WamArm(scene)
+    kin = ArmKinematics(scene)
+    for p in ([-0.15, 0.1, 0.04], [0.0, -0.2, 0.1]):
+        arm.reset(np.array(p))
+        _, _, tip = kin.poses(arm.q)
+        np.testing.assert_allclose(tip[0], arm.tip_position(), atol=1e-9)
+
+
+def test_rollout_recording(rollout_dir, tmp_path, rerun_cli):
+    out = tmp_path / "rollout.rrd"
+    model = _model()
+    record_rollout(rollout_dir, out, run=0, model=model, max_particles=50, particles_every=2)
+    s = read_summary(out)
+    for ent in ("/world/tip", "/world/belief/x_hat", "/world/belief/error",
+                "/plots/belief/entropy/U", "/plots/contact/force", "/plots/belief/error/err",
+                "/world/policy/command", "/plots/sensation/surface"):
+        assert s.rows[ent] == N, ent
+        assert s.timelines[ent] == {"frame", "time"}, ent
+    # 8 recorded clouds, every 2nd kept -> 4 rows of 50 particles.
+    assert s.rows["/world/belief/particles"] == 4
+    assert s.instances[("/world/belief/particles", "Points3D:positions")] == 200
+    # Arm: one pose per step for each moving body, static geoms below them.
+    for body in ("link1", "link7", "probe"):
+        assert s.rows[f"/world/arm/{body}"] == N
+    assert any(e.startswith("/world/arm/probe/geom_") for e in s.static_rows)
+    # Modes: one row per step; instances = weights >= 0.05 (logged ones where K=3 given).
+    assert s.rows["/world/policy/modes"] == N
+    tr = read_rollouts(rollout_dir)[0][0].trajectory
+    ref = policy_modes(model, tr[["bx", "by", "bz"]].to_numpy(), tr["u_scaled"].to_numpy(),
+                       [np.asarray(w) for w in tr["mode_weights"]])
+    odd = np.arange(N) % 2 == 1
+    assert np.all(ref.lengths[odd] == 2)  # the logged weights (0.7, 0.3, 0) are used
+    assert s.instances[("/world/policy/modes", "Arrows3D:vectors")] == ref.lengths.sum()
+    # The teleport: one arrow, one marker on U, one warning among the events.
+    assert s.rows["/world/events/teleport"] == 1
+    assert s.rows["/plots/belief/entropy/teleport"] == 1
+    assert s.rows["/log/events"] == 2  # teleport + goal reached
+    assert s.instances[("/world/runs", "LineStrips3D:strips")] == 2
+    assert_verified(rerun_cli, out)
+
+
+def test_point_probe_run_has_no_arm(rollout_dir, tmp_path, rerun_cli):
+    out = tmp_path / "probe.rrd"
+    record_rollout(rollout_dir, out, run=1)
+    s = read_summary(out)
+    assert not any(e.startswith("/world/arm") for e in s.entities)
+    assert "/world/policy/modes" not in s.entities  # no model: no modes
+    assert "/world/belief/particles" not in s.entities
+    assert s.rows["/world/tip"] == N
+    assert s.rows["/log/events"] == 1  # teleport only (not reached)
+    assert_verified(rerun_cli, out)
+
+
+def test_bad_rollout_inputs(tmp_path):
+    from blindsearch.errors import BadInput
+
+    with pytest.raises(BadInput, match="not a rollout directory"):
+        record_rollout(tmp_path, tmp_path / "x.rrd")
+    (tmp_path / "run_000").mkdir()
+    (tmp_path / "run_000" / "trajectory.parquet").write_text("not parquet")
+    with pytest.raises(BadInput, match="cannot read trajectory"):
+        record_rollout(tmp_path, tmp_path / "x.rrd")
+    assert not (tmp_path / "x.rrd").exists()
