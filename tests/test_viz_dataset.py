@@ -125,3 +125,23 @@ def test_bad_episode_is_bad_input(dataset, tmp_path):
     with pytest.raises(BadInput, match="out of range"):
         record_dataset(dataset, tmp_path / "x.rrd", episode=7)
     assert not (tmp_path / "x.rrd").exists()
+
+
+def test_cli_view_dataset_writes_rrd_png_and_config(dataset, tmp_path, capsys):
+    import json
+
+    import matplotlib.image as mpimg
+
+    from blindsearch.cli import main
+
+    out, png = tmp_path / "v.rrd", tmp_path / "v.png"
+    assert main(["view", str(dataset), "--episode", "1", "--rrd", str(out),
+                 "--png", str(png)]) == 0
+    assert read_summary(out).rows["/world/hand"] == 47
+    cfg = json.loads((tmp_path / "v.rrd.config.json").read_text())
+    assert cfg["kind"] == "dataset" and cfg["episode"] == 1
+    img = mpimg.imread(png)
+    assert img.ndim == 3 and img.shape[0] > 100 and img.std() > 0.01  # not blank
+    assert main(["view", str(dataset), "--episode", "9", "--rrd", str(tmp_path / "b.rrd")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "out of range" in err[0]

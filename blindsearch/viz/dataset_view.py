@@ -354,10 +354,11 @@ def _log_belief(rec: Any, b: BeliefTrack, data: EpisodeData) -> None:
 def record_dataset(dataset: str | Path, out: str | Path, *, episode: int = 0,
                    triples: str | Path | None = None, particles: bool = True,
                    particles_every: int = 1, max_particles: int | None = 1000,
-                   spawn: bool = False) -> Path:
+                   spawn: bool = False, png: str | Path | None = None) -> Path:
     """Write the dataset view of ``episode`` (with the belief overlay when ``triples``) to ``out``.
 
-    Returns the ``.rrd`` path. See :func:`load_episode` for the parameters.
+    Returns the ``.rrd`` path. See :func:`load_episode` for the parameters; ``png`` also
+    writes the headless render of the same data (:func:`blindsearch.viz.render.render_dataset`).
     """
     from blindsearch.viz.blueprints import dataset_blueprint
     from blindsearch.viz.recording import open_recording
@@ -367,4 +368,8 @@ def record_dataset(dataset: str | Path, out: str | Path, *, episode: int = 0,
     with open_recording("blindsearch-dataset", out, dataset_blueprint(data.belief is not None),
                         spawn=spawn) as rec:
         log_episode(rec, data)
+    if png is not None:
+        from blindsearch.viz.render import render_dataset
+
+        render_dataset(data, png)
     return Path(out)

@@ -182,10 +182,11 @@ def _absolute_weight_colors(w: np.ndarray, weight_colors: Any) -> np.ndarray:
 
 def record_model(model_path: str | Path, out: str | Path, *, scene: Scene | None = None,
                  u_levels: tuple[float, ...] = U_LEVELS, grid: tuple[int, int] = (7, 9),
-                 spawn: bool = False) -> Path:
+                 spawn: bool = False, png: str | Path | None = None) -> Path:
     """Write the model view of the policy model at ``model_path`` to ``out`` (.rrd).
 
-    ``scene`` defaults to :meth:`Scene.default` (the model records only the scene's name).
+    ``scene`` defaults to :meth:`Scene.default` (the model records only the scene's name);
+    ``png`` also writes the headless render of the same data.
     """
     try:
         from blindsearch.models import load
@@ -199,4 +200,8 @@ def record_model(model_path: str | Path, out: str | Path, *, scene: Scene | None
     data = model_data(model, scene, u_levels, grid)
     with open_recording("blindsearch-model", out, model_blueprint(), spawn=spawn) as rec:
         log_model(rec, data, scene)
+    if png is not None:
+        from blindsearch.viz.render import render_model
+
+        render_model(data, scene, png)
     return Path(out)

@@ -192,7 +192,7 @@ def policy_modes(model: Any, x_hat: np.ndarray, u_scaled: np.ndarray,
 def _particles(run: RolloutRun, t: np.ndarray, frames: np.ndarray, every: int,
                max_particles: int | None) -> PackedParticles | None:
     p = run.particles
-    if p is None or len(p["t"]) == 0:
+    if p is None or len(p["t"]) == 0 or max_particles == 0:
         return None
     pt = np.asarray(p["t"], float)
     X = np.asarray(p["particles"])
@@ -404,7 +404,7 @@ def _scene_from_config(config: dict[str, Any], scene: Scene | None) -> Scene:
 def record_rollout(rollout_dir: str | Path, out: str | Path, *, run: int = 0,
                    model: Any = None, scene: Scene | None = None, particles_every: int = 1,
                    max_particles: int | None = 1000, min_weight: float = 0.05,
-                   spawn: bool = False) -> Path:
+                   spawn: bool = False, png: str | Path | None = None) -> Path:
     """Write the rollout view of run ``run`` of ``rollout_dir`` to ``out`` (.rrd).
 
     Parameters
@@ -422,6 +422,8 @@ def record_rollout(rollout_dir: str | Path, out: str | Path, *, run: int = 0,
         Decimation: every K-th recorded particle cloud, at most M particles each.
     min_weight : float
         Modes lighter than this are not drawn.
+    png : path, optional
+        Also write the headless render of the same data.
     """
     from blindsearch.viz.blueprints import rollout_blueprint
     from blindsearch.viz.recording import open_recording
@@ -441,4 +443,8 @@ def record_rollout(rollout_dir: str | Path, out: str | Path, *, run: int = 0,
                         probe_length=float(probe) if isinstance(probe, int | float) else 0.15)
     with open_recording("blindsearch-rollout", out, rollout_blueprint(), spawn=spawn) as rec:
         log_rollout(rec, data)
+    if png is not None:
+        from blindsearch.viz.render import render_rollout
+
+        render_rollout(data, png)
     return Path(out)
