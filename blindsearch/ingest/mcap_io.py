@@ -113,7 +113,7 @@ def read_mcap(path: str | Path, topic: str | None = None) -> Track:
     Track
         Positions as recorded (metres; MCAP/ROS frames are Z-up), with the orientation.
     """
-    from mcap.exceptions import McapError
+    from mcap.exceptions import InvalidMagic, McapError
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
@@ -128,7 +128,12 @@ def read_mcap(path: str | Path, topic: str | None = None) -> Track:
         raise BadInput("empty file", path, "byte 0")
     corrupt = (McapError, struct.error, EOFError, ValueError, KeyError, IndexError)
     with path.open("rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        try:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        except InvalidMagic:
+            raise BadInput("not an MCAP file (bad magic bytes)", path, "byte 0") from None
+        except corrupt as e:
+            raise BadInput(f"not an MCAP file ({type(e).__name__}: {e})", path, "byte 0") from None
         try:
             header = reader.get_header()
             summary = reader.get_summary()
