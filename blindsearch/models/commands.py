@@ -1,0 +1,185 @@
+"""CLI: ``blindsearch fit`` and ``blindsearch import-model``.
+
+Both write a model directory ``MODEL/`` atomically (built under a temporary sibling and
+renamed at the end): ``model.json`` + ``gmm.npz`` (see :mod:`blindsearch.models.files`),
+``config.json`` (the resolved configuration) and a report (``fit_report.json`` +
+``bic.png``, or ``import_report.json``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+import warnings
+from pathlib import Path
+
+from blindsearch.errors import BadInput
+
+U_FEATURE_CHOICES = ("H_upper", "sigma_max", "H_lower")
+
+
+def _bounds(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LO,HI (two numbers), got {text!r}") from None
+    if not hi > lo:
+        raise argparse.ArgumentTypeError(f"expected LO < HI, got {text!r}")
+    return lo, hi
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``fit`` and ``import-model`` to the ``blindsearch`` command line."""
+    p = subparsers.add_parser(
+        "fit", help="fit the 7-D policy GMM to training triples (BIC per segment + joint EM)",
+        description="Segment the triples (air / on-table by heading), pick K per segment by "
+                    "BIC, concatenate the segment models and refit by EM on all triples.")
+    p.add_argument("triples", type=Path, metavar="TRIPLES", help="triples Parquet file")
+    p.add_argument("--out", type=Path, required=True, metavar="MODEL",
+                   help="output model directory")
+    p.add_argument("--seed", type=int, default=0, help="seed of every EM fit (default 0)")
+    p.add_argument("--workers", type=int, default=0,
+                   help="worker processes for the BIC sweep (0: all cores; default)")
+    p.add_argument("--k-min", type=int, default=1, help="smallest K per segment (default 1)")
+    p.add_argument("--k-max", type=int, default=40, help="largest K per segment (default 40)")
+    p.add_argument("--k-step", type=int, default=1, help="K step of the sweep (default 1)")
+    p.add_argument("--n-init", type=int, default=2, help="EM restarts per K (default 2)")
+    p.add_argument("--u-feature", choices=U_FEATURE_CHOICES, default="H_upper",
+                   help="belief quantity used as U (default H_upper, the paper's)")
+    p.add_argument("--u-bounds", type=_bounds, default=None, metavar="LO,HI",
+                   help="raw U mapped to [0,1] (default: the training data's min,max)")
+    p.add_argument("--segmentation", default="air+heading",
+                   help="segmentation rule: air+heading (default), air+table, none")
+    p.add_argument("--max-iter", type=int, default=200, help="EM iterations per fit")
+    p.add_argument("--final-max-iter", type=int, default=300,
+                   help="EM iterations of the joint refit")
+    p.add_argument("--scene-name", default=None,
+                   help="scene name to record (default: from the triples' config, if any)")
+    p.set_defaults(func=cmd_fit)
+
+    p = subparsers.add_parser(
+        "import-model", help="import an authors' (Chambrier & Billard) ASCII GMM model",
+        description="Read pi.txt, mu.txt, sigma.txt; repair non-PSD components (with a "
+                    "warning); record the U scaling.")
+    p.add_argument("directory", type=Path, metavar="DIR", help="folder with pi/mu/sigma")
+    p.add_argument("--out", type=Path, required=True, metavar="MODEL",
+                   help="output model directory")
+    p.add_argument("--u-feature", choices=U_FEATURE_CHOICES, default="H_upper",
+                   help="belief quantity fed as U at run time (default H_upper)")
+    p.add_argument("--u-bounds", type=_bounds, default=None, metavar="LO,HI",
+                   help="raw U values mapped to 0 and 1 (default: see docs/models.md)")
+    p.add_argument("--eig-floor", type=float, default=2e-5,
+                   help="eigenvalue floor of repaired covariances (default 2e-5)")
+    p.add_argument("--scene-name", default="chambrier2013", help="scene name to record")
+    p.set_defaults(func=cmd_import)
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _scene_from_config(triples: Path) -> str:
+    cfg = triples.with_name(triples.name + ".config.json")
+    try:
+        data = json.loads(cfg.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return ""
+    for key in ("scene_name", "scene"):
+        v = data.get(key) if isinstance(data, dict) else None
+        if isinstance(v, str):
+            return v
+        if isinstance(v, dict) and isinstance(v.get("name"), str):
+            return v["name"]
+    return ""
+
+
+def cmd_fit(args: argparse.Namespace) -> int:
+    """``blindsearch fit TRIPLES --out MODEL``."""
+    import pandas as pd
+
+    from blindsearch.models.files import save
+    from blindsearch.models.fit import fit_policy, plot_bic
+    from blindsearch.outputs import atomic_directory, write_json
+    from blindsearch.parallel import resolve_workers
+
+    path: Path = args.triples
+    if not path.is_file():
+        raise BadInput("no such file", path)
+    for name in ("k_min", "k_max", "k_step", "n_init", "max_iter", "final_max_iter"):
+        if getattr(args, name) < 1:
+            raise BadInput("must be >= 1", None, f"option --{name.replace('_', '-')}")
+    if args.k_max < args.k_min:
+        raise BadInput("--k-max is below --k-min", None, "option --k-max")
+    try:
+        triples = pd.read_parquet(path)
+    except Exception as e:  # noqa: BLE001 - any reader failure is bad input
+        raise BadInput(f"cannot read as Parquet ({type(e).__name__}: {e})", path) from None
+    scene_name = args.scene_name if args.scene_name is not None else _scene_from_config(path)
+    k_values = list(range(args.k_min, args.k_max + 1, args.k_step))
+    workers = resolve_workers(args.workers)
+    model, report = fit_policy(
+        triples, u_feature=args.u_feature, u_bounds=args.u_bounds,
+        segmentation=args.segmentation, k_values=k_values, n_init=args.n_init,
+        max_iter=args.max_iter, final_max_iter=args.final_max_iter, seed=args.seed,
+        workers=workers, scene_name=scene_name, source=str(path),
+        provenance={"triples_file": str(path.resolve()), "triples_sha256": _sha256(path)})
+    config = {
+        "command": "fit", "triples": str(path.resolve()), "out": str(args.out),
+        "seed": args.seed, "workers": workers, "k_values": k_values, "n_init": args.n_init,
+        "u_feature": args.u_feature, "u_bounds": list(report.u_bounds),
+        "u_bounds_source": "given" if args.u_bounds else "training data min/max",
+        "segmentation": args.segmentation, "max_iter": args.max_iter,
+        "final_max_iter": args.final_max_iter, "scene_name": scene_name,
+    }
+    with atomic_directory(args.out) as tmp:
+        save(model, tmp)
+        write_json(tmp / "fit_report.json", report.to_dict())
+        plot_bic(report, tmp / "bic.png")
+        write_json(tmp / "config.json", {"blindsearch_version": _version(), **config})
+    seg = ", ".join(f"{k}={v}" for k, v in report.k_per_segment.items())
+    print(f"fitted {report.n_triples} triples: K per segment {seg}; total K {report.total_k}; "
+          f"log-likelihood/triple {report.log_likelihood_init:.4f} (init) -> "
+          f"{report.log_likelihood_final:.4f}; wrote {args.out}", file=sys.stderr)
+    return 0
+
+
+def _version() -> str:
+    from blindsearch import __version__
+
+    return __version__
+
+
+def cmd_import(args: argparse.Namespace) -> int:
+    """``blindsearch import-model DIR --out MODEL``."""
+    from blindsearch.models.chambrier import ModelRepairWarning, import_chambrier
+    from blindsearch.models.files import save
+    from blindsearch.outputs import atomic_directory, write_json
+
+    if not args.eig_floor > 0:
+        raise BadInput("must be > 0", None, "option --eig-floor")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ModelRepairWarning)
+        model = import_chambrier(args.directory, u_bounds=args.u_bounds,
+                                 u_feature=args.u_feature, eig_floor=args.eig_floor,
+                                 scene_name=args.scene_name)
+    for w in caught:
+        print(f"blindsearch import-model: warning: {w.message}", file=sys.stderr)
+    config = {"command": "import-model", "directory": str(Path(args.directory).resolve()),
+              "out": str(args.out), "u_feature": args.u_feature,
+              "u_bounds": list(model.u_bounds), "eig_floor": args.eig_floor,
+              "scene_name": args.scene_name}
+    with atomic_directory(args.out) as tmp:
+        save(model, tmp)
+        write_json(tmp / "import_report.json",
+                   {"n_components": model.n_components, "repairs": model.provenance["repairs"],
+                    "u_bounds": list(model.u_bounds), "u_feature": model.u_feature})
+        write_json(tmp / "config.json", {"blindsearch_version": _version(), **config})
+    print(f"imported {model.n_components} components ({len(model.provenance['repairs'])} "
+          f"repaired); wrote {args.out}", file=sys.stderr)
+    return 0
