@@ -1,1 +1,27 @@
-"""blindsearch.belief"""
+"""Belief reconstruction: regularised particle filter over the hand position, touch
+likelihood, belief GMM (weighted mean-shift + EM), entropy bounds, training triples.
+
+Public interface (contract 1 of the team):
+
+* :class:`ParticleFilter` (``predict``, ``update``, ``particles``, ``weights``, ``ess``);
+* :class:`BeliefTracker` and :class:`BeliefSummary`;
+* :func:`fit_belief_gmm` and :func:`entropy_bounds`.
+"""
+
+from blindsearch.belief.entropy import entropy_bounds
+from blindsearch.belief.filter import ParticleFilter
+from blindsearch.belief.gmm import fit_belief_gmm
+from blindsearch.belief.models import HUMAN_MOTION, ROBOT_MOTION, MotionModel, TouchModel
+from blindsearch.belief.tracker import BeliefSummary, BeliefTracker
+
+__all__ = [
+    "HUMAN_MOTION",
+    "ROBOT_MOTION",
+    "BeliefSummary",
+    "BeliefTracker",
+    "MotionModel",
+    "ParticleFilter",
+    "TouchModel",
+    "entropy_bounds",
+    "fit_belief_gmm",
+]

@@ -1,0 +1,111 @@
+"""Weighted EM for a full-covariance Gaussian mixture in 3-D (our own; scikit-learn's
+``GaussianMixture`` takes no sample weights).
+
+Vectorised: the E-step's quadratic forms ``(x - mu_k)^T P_k (x - mu_k)`` for every
+particle and component are one (N, 10) x (10, K) matrix product over the monomials
+(x_a x_b, x_a, 1); inverses and determinants are closed-form 3x3 (:mod:`linalg3`). The
+M-step matches scikit-learn's (``reg_covar`` added to the diagonal), so with integer
+weights it reproduces ``GaussianMixture`` fitted on the replicated data.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from blindsearch.belief.linalg3 import inv3
+
+LOG_2PI = float(np.log(2.0 * np.pi))
+_IU = (np.array([0, 1, 2, 0, 0, 1]), np.array([0, 1, 2, 1, 2, 2]))
+
+
+def _monomials(x: np.ndarray) -> np.ndarray:
+    """(N, 10): x0^2, x1^2, x2^2, 2x0x1, 2x0x2, 2x1x2, x0, x1, x2, 1."""
+    n = len(x)
+    f = np.empty((n, 10))
+    f[:, 0:3] = x * x
+    f[:, 3] = 2.0 * x[:, 0] * x[:, 1]
+    f[:, 4] = 2.0 * x[:, 0] * x[:, 2]
+    f[:, 5] = 2.0 * x[:, 1] * x[:, 2]
+    f[:, 6:9] = x
+    f[:, 9] = 1.0
+    return f
+
+
+def component_logpdf(x: np.ndarray, means: np.ndarray, covariances: np.ndarray,
+                     features: np.ndarray | None = None) -> np.ndarray:
+    """(N, K) log N(x_i | mu_k, Sigma_k)."""
+    prec, det = inv3(covariances)
+    k = len(means)
+    coef = np.empty((10, k))
+    coef[0:6] = prec[:, _IU[0], _IU[1]].T
+    pm = np.einsum("kab,kb->ka", prec, means)
+    coef[6:9] = -2.0 * pm.T
+    coef[9] = np.einsum("ka,ka->k", pm, means)
+    f = _monomials(x) if features is None else features
+    maha = np.maximum(f @ coef, 0.0)
+    return -0.5 * (3.0 * LOG_2PI + np.log(det)[None, :] + maha)
+
+
+def _logsumexp_rows(a: np.ndarray) -> np.ndarray:
+    m = np.max(a, axis=1, keepdims=True)
+    m = np.where(np.isfinite(m), m, 0.0)
+    return (m + np.log(np.sum(np.exp(a - m), axis=1, keepdims=True)))[:, 0]
+
+
+def weighted_em(x: np.ndarray, sample_weights: np.ndarray, weights: np.ndarray,
+                means: np.ndarray, covariances: np.ndarray, *, n_iter: int = 3,
+                reg_covar: float = 4e-6, tol: float = 0.0, min_weight: float = 0.0
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Run EM on weighted samples, warm-started from the given mixture.
+
+    Parameters
+    ----------
+    x : (N, 3) array
+    sample_weights : (N,) array
+        Non-negative; normalised internally.
+    weights, means, covariances : (K,), (K, 3), (K, 3, 3)
+        The starting mixture.
+    n_iter : int
+        Number of E+M iterations (at most).
+    reg_covar : float
+        Added to every covariance's diagonal in the M-step (m^2): the covariance floor.
+    tol : float
+        Stop early when the mean log-likelihood improves by less than ``tol``.
+    min_weight : float
+        Components whose weight falls below this are dropped after each M-step.
+
+    Returns
+    -------
+    weights, means, covariances, mean_loglik
+    """
+    w = np.asarray(sample_weights, dtype=float)
+    w = w / w.sum()
+    x = np.asarray(x, dtype=float)
+    center = w @ x
+    xc = x - center
+    pi = np.asarray(weights, dtype=float).copy()
+    mu = np.asarray(means, dtype=float) - center
+    cov = np.asarray(covariances, dtype=float).copy()
+    feats = _monomials(xc)
+    eye = np.eye(3)
+    prev = -np.inf
+    ll = -np.inf
+    for _ in range(max(n_iter, 0)):
+        logp = component_logpdf(xc, mu, cov, feats) + np.log(np.maximum(pi, 1e-300))[None, :]
+        lse = _logsumexp_rows(logp)
+        ll = float(w @ lse)
+        r = np.exp(logp - lse[:, None]) * w[:, None]  # (N, K), sums to w_i per row
+        nk = r.sum(axis=0) + 10.0 * np.finfo(float).eps
+        mu = (r.T @ xc) / nk[:, None]
+        # Second moments minus mean outer products (centred data keeps this accurate).
+        cov = np.einsum("nk,na,nb->kab", r, xc, xc, optimize=True) / nk[:, None, None]
+        cov -= mu[:, :, None] * mu[:, None, :]
+        cov = 0.5 * (cov + np.swapaxes(cov, 1, 2)) + reg_covar * eye
+        pi = nk / nk.sum()
+        if min_weight > 0 and np.any(pi < min_weight) and np.any(pi >= min_weight):
+            keep = pi >= min_weight
+            pi, mu, cov = pi[keep] / pi[keep].sum(), mu[keep], cov[keep]
+        if tol > 0 and abs(ll - prev) < tol:
+            break
+        prev = ll
+    return pi, mu + center, cov, ll

@@ -1,0 +1,302 @@
+"""The regularised particle filter (regularised SIS with resample-move), the algorithm.
+
+What is filtered (touch likelihood, feasibility) lives in :mod:`blindsearch.belief.models`;
+this module only knows "a log-likelihood of the current observation at these points".
+
+One step is :meth:`ParticleFilter.predict` then :meth:`ParticleFilter.update`:
+
+1. **predict** moves every particle by the displacement plus N(0, sigma^2 I) noise, then
+   re-draws a fixed fraction ``uniform_fraction`` (default 1 %) of the particles
+   uniformly over the feasible workspace. This is the transition kernel
+   ``(1 - eps) N(x + d, sigma^2 I) + eps U(workspace)``: the randomly chosen particles
+   that are replaced thin the old belief without biasing it, the others are rescaled to
+   total weight ``1 - eps`` and the new ones share ``eps``. It is what lets a false
+   belief recover (method.md section 2).
+2. **update** adds the log-likelihood to the log-weights and normalises with
+   log-sum-exp. If no particle explains the observation better than
+   ``degeneracy_threshold`` (or every particle is infeasible), the belief is *totally
+   degenerate*: it is reinitialised uniformly over the workspace and weighted by the
+   same observation, and ``n_reinit`` counts it. Weights never become NaN.
+3. When ESS = 1 / sum w^2 falls below ``resample_threshold * N`` (default N/2) the
+   particles are resampled (systematic by default; any
+   :mod:`blindsearch.belief.resampling` scheme or callable) and moved: ``n_moves``
+   Metropolis steps (default 2) whose proposal is the regularisation jitter (Epanechnikov
+   kernel at ``h_opt`` times the Cholesky factor of the pre-resampling covariance, capped
+   at ``jitter_cap``) and whose target is the current likelihood. On first contact only a
+   few of 1000 particles survive; plain regularisation then keeps their clumps and may
+   lose the truth, the resample-move steps spread them over the consistent region
+   (``shared/reference/lessons.md``). With ``n_moves=0`` the jitter is applied
+   unconditionally (the textbook regularised filter).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from blindsearch.belief.kernels import KERNELS, jitter_matrix
+from blindsearch.belief.models import TouchModel
+from blindsearch.belief.resampling import Resampler, get_resampler
+from blindsearch.scene import Box, Scene, StartRegion
+
+
+def _logsumexp(a: np.ndarray) -> float:
+    m = float(np.max(a))
+    if not np.isfinite(m):
+        return m
+    return m + float(np.log(np.sum(np.exp(a - m))))
+
+
+def sample_uniform_feasible(scene: Scene, box: Box, n: int, rng: np.random.Generator,
+                            max_rounds: int = 100) -> np.ndarray:
+    """(n, 3) points uniform over ``box`` restricted to the scene's feasible set.
+
+    Rejection sampling; if the box is (almost) entirely infeasible, the remaining points
+    are taken from the box unconstrained rather than looping forever.
+    """
+    lo, hi = box.lo, box.hi
+    out = np.empty((n, 3))
+    filled = 0
+    for _ in range(max_rounds):
+        if filled >= n:
+            break
+        need = n - filled
+        cand = lo + rng.random((int(need * 1.3) + 8, 3)) * (hi - lo)
+        cand = cand[scene.feasible(cand)][:need]
+        out[filled:filled + len(cand)] = cand
+        filled += len(cand)
+    if filled < n:
+        out[filled:] = lo + rng.random((n - filled, 3)) * (hi - lo)
+    return out
+
+
+def initial_particles(scene: Scene, n: int, rng: np.random.Generator,
+                      init: Box | StartRegion | np.ndarray | None = None) -> np.ndarray:
+    """Initial particles: uniform over the workspace (default), a Box, a StartRegion, or
+    given points (N, 3) (any number M: taken as they are if M == n, else n drawn from them
+    with replacement)."""
+    if init is None:
+        return sample_uniform_feasible(scene, scene.workspace, n, rng)
+    if isinstance(init, StartRegion):
+        init = init.box
+    if isinstance(init, Box):
+        return sample_uniform_feasible(scene, init, n, rng)
+    pts = np.asarray(init, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0:
+        raise ValueError(f"init points must have shape (M, 3), got {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise ValueError("init points must be finite")
+    if len(pts) == n:
+        return pts.copy()
+    return pts[rng.integers(0, len(pts), size=n)]
+
+
+class ParticleFilter:
+    """Regularised particle filter over the hand position (see the module docstring).
+
+    Parameters
+    ----------
+    scene : Scene
+        The map.
+    n_particles : int
+        Number of particles N (default 1000).
+    rng : numpy.random.Generator or int
+        The source of every random choice (an int seeds a new Generator).
+    init : Box, StartRegion or (M, 3) array, optional
+        Initial belief; default uniform over the scene's feasible workspace.
+    model : TouchModel, optional
+        The observation model; default ``TouchModel(scene, floor=likelihood_floor)``.
+    likelihood_floor : float
+        Floor of ``1 - JSD`` (default 1e-3), used when ``model`` is not given.
+    resample_threshold : float
+        Resample when ESS < ``resample_threshold * N`` (default 0.5).
+    resampler : str or callable
+        ``"systematic"`` (default), ``"stratified"``, ``"residual"``, ``"multinomial"``,
+        or ``fn(weights, rng, n) -> indices``.
+    kernel : str
+        Regularisation kernel: ``"epanechnikov"`` (default) or ``"gaussian"``.
+    jitter_cap : float or None
+        Largest kernel scale along any axis, metres (default 0.01); None: uncapped.
+    n_moves : int
+        Metropolis resample-move steps after each resampling (default 2); 0 = plain
+        regularisation.
+    uniform_fraction : float
+        Fraction of particles re-drawn uniformly over the workspace at every predict
+        (default 0.01).
+    degeneracy_threshold : float
+        Total degeneracy = no particle has a likelihood above this (default 0.1). Real
+        sensations are not exactly one-hot, so a particle in a wrong feature rarely sits
+        exactly at the floor: against a 99 %-surface reading, a particle in the air scores
+        1 - JSD = 0.04.
+    """
+
+    def __init__(self, scene: Scene, n_particles: int = 1000,
+                 rng: np.random.Generator | int | None = None, *,
+                 init: Box | StartRegion | np.ndarray | None = None,
+                 model: TouchModel | None = None, likelihood_floor: float = 1e-3,
+                 resample_threshold: float = 0.5, resampler: str | Resampler = "systematic",
+                 kernel: str = "epanechnikov", jitter_cap: float | None = 0.01,
+                 n_moves: int = 2, uniform_fraction: float = 0.01,
+                 degeneracy_threshold: float = 0.1):
+        if n_particles < 2:
+            raise ValueError("n_particles must be at least 2")
+        if kernel not in KERNELS:
+            raise ValueError(f"unknown kernel {kernel!r} (known: {', '.join(KERNELS)})")
+        if not 0.0 <= uniform_fraction < 1.0:
+            raise ValueError("uniform_fraction must be in [0, 1)")
+        self.scene = scene
+        self.n = int(n_particles)
+        self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        self.model = model if model is not None else TouchModel(scene, floor=likelihood_floor)
+        self.resample_threshold = float(resample_threshold)
+        self.resampler_name = resampler if isinstance(resampler, str) else getattr(
+            resampler, "__name__", "custom")
+        self._resample = get_resampler(resampler)
+        self.kernel = kernel
+        self._kernel_sample, h_fn = KERNELS[kernel]
+        self.h = h_fn(self.n, 3)
+        self.jitter_cap = jitter_cap
+        self.n_moves = int(n_moves)
+        self.uniform_fraction = float(uniform_fraction)
+        self.log_degeneracy = float(np.log(max(degeneracy_threshold, self.model.floor)))
+        self.n_uniform = int(round(self.uniform_fraction * self.n))
+        if self.uniform_fraction > 0 and self.n_uniform == 0:
+            self.n_uniform = 1
+        self.reset(init)
+
+    # ------------------------------------------------------------------ state
+    def reset(self, init: Box | StartRegion | np.ndarray | None = None) -> None:
+        """Start again from ``init`` (see the class docstring), equal weights."""
+        self._x = initial_particles(self.scene, self.n, self.rng, init)
+        self._logw = np.full(self.n, -np.log(self.n))
+        self._w: np.ndarray | None = None
+        self.n_steps = 0
+        self.n_resample = 0
+        self.n_reinit = 0
+        self.resampled = False
+        self.reinit = False
+        self.acceptance = float("nan")
+        self.ess_observed = float(self.n)
+
+    @property
+    def particles(self) -> np.ndarray:
+        """(N, 3) particle positions (metres). A view: do not modify."""
+        return self._x
+
+    @property
+    def log_weights(self) -> np.ndarray:
+        """(N,) normalised log-weights."""
+        return self._logw
+
+    @property
+    def weights(self) -> np.ndarray:
+        """(N,) normalised weights."""
+        if self._w is None:
+            w = np.exp(self._logw)
+            self._w = w / w.sum()
+        return self._w
+
+    @property
+    def ess(self) -> float:
+        """Effective sample size 1 / sum w^2, in [1, N]."""
+        w = self.weights
+        return float(1.0 / np.dot(w, w))
+
+    def mean(self) -> np.ndarray:
+        return self.weights @ self._x
+
+    def covariance(self) -> np.ndarray:
+        w = self.weights
+        d = self._x - w @ self._x
+        return (d * w[:, None]).T @ d
+
+    def _set_logw(self, logw: np.ndarray) -> None:
+        self._logw = logw - _logsumexp(logw)
+        self._w = None
+
+    # ------------------------------------------------------------------ steps
+    def predict(self, displacement: Any, noise_std: float) -> None:
+        """Move the particles by ``displacement`` (3,) plus N(0, noise_std^2 I) noise, and
+        re-draw ``uniform_fraction`` of them uniformly over the workspace."""
+        d = np.asarray(displacement, dtype=float).reshape(3)
+        if not np.all(np.isfinite(d)):
+            raise ValueError("displacement must be finite")
+        self._x += d
+        if noise_std > 0:
+            self._x += self.rng.normal(0.0, float(noise_std), size=self._x.shape)
+        m = self.n_uniform
+        if m > 0:
+            idx = self.rng.choice(self.n, size=m, replace=False)
+            w = self.weights
+            kept = 1.0 - float(w[idx].sum())
+            logw = self._logw.copy()
+            if kept > 1e-300:
+                logw += np.log((1.0 - self.uniform_fraction) / kept)
+            else:  # all the weight sat on the replaced particles: spread it evenly
+                logw[:] = np.log((1.0 - self.uniform_fraction) / (self.n - m))
+            logw[idx] = np.log(self.uniform_fraction / m)
+            self._x[idx] = sample_uniform_feasible(self.scene, self.scene.workspace, m,
+                                                   self.rng)
+            self._set_logw(logw)
+
+    def update(self, sensation: Any) -> None:
+        """Weight by the likelihood of ``sensation`` (4,), reinitialise on total degeneracy,
+        resample and move when the ESS is low.
+
+        Sets ``resampled``, ``reinit`` and ``ess_observed`` (the ESS after weighting,
+        before any resampling: the diagnostic worth logging, since after resampling the
+        ESS is N by construction)."""
+        z = np.asarray(sensation, dtype=float).reshape(4)
+        if not np.all(np.isfinite(z)):
+            raise ValueError("sensation must be finite")
+        self.n_steps += 1
+        self.resampled = False
+        self.reinit = False
+        ll = self.model.loglik(self._x, z)
+        if not np.max(ll) > self.log_degeneracy:
+            # Nobody explains the observation: the belief is wrong. Start again from a
+            # uniform belief weighted by this observation.
+            self.reinit = True
+            self.n_reinit += 1
+            self._x = sample_uniform_feasible(self.scene, self.scene.workspace, self.n, self.rng)
+            ll = self.model.loglik(self._x, z)
+            logw = np.where(np.isfinite(ll), ll, -np.inf)
+            if not np.any(np.isfinite(logw)):
+                logw = np.zeros(self.n)
+        else:
+            logw = self._logw + ll
+        self._set_logw(logw)
+        self.ess_observed = self.ess
+        if self.ess_observed < self.resample_threshold * self.n:
+            self._resample_move(z)
+
+    def _resample_move(self, z: np.ndarray) -> None:
+        cov = self.covariance()
+        idx = self._resample(self.weights, self.rng, self.n)
+        x = self._x[idx]
+        b = jitter_matrix(cov, self.h, self.jitter_cap, self.kernel)
+        if self.n_moves <= 0:
+            x = x + self._kernel_sample(self.n, 3, self.rng) @ b.T
+            self.acceptance = 1.0
+        else:
+            ll = self.model.loglik(x, z)
+            accepted = 0
+            for _ in range(self.n_moves):
+                prop = x + self._kernel_sample(self.n, 3, self.rng) @ b.T
+                llp = self.model.loglik(prop, z)
+                acc = np.log(self.rng.random(self.n)) < llp - ll
+                x[acc] = prop[acc]
+                ll[acc] = llp[acc]
+                accepted += int(acc.sum())
+            self.acceptance = accepted / (self.n * self.n_moves)
+        self._x = x
+        self._logw = np.full(self.n, -np.log(self.n))
+        self._w = None
+        self.resampled = True
+        self.n_resample += 1
+
+    def step(self, displacement: Any, noise_std: float, sensation: Any) -> None:
+        """``predict`` then ``update``."""
+        self.predict(displacement, noise_std)
+        self.update(sensation)

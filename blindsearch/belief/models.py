@@ -1,0 +1,121 @@
+"""What is filtered: the touch likelihood and the motion model (the model, apart from the
+algorithm in :mod:`blindsearch.belief.filter`, in the style of ``particles``).
+
+Touch likelihood (method.md section 2, the paper's eq. 4)::
+
+    p(z | x) = max(1 - JSD_2(M_r || M_v(x)), floor)      if x is feasible,
+               0                                          otherwise,
+
+with ``JSD_2`` the Jensen-Shannon divergence in bits (so it lies in [0, 1]), ``M_r`` the
+real sensation (a multinomial over corner, edge, surface, air) and ``M_v(x)`` the virtual
+sensation :meth:`blindsearch.scene.Scene.sensation` at the particle. Infeasible positions
+(inside the table or the goal block, outside the workspace) get exactly zero
+(log-likelihood ``-inf``); the filter treats "nobody has more than the floor" as total
+degeneracy.
+
+Motion model: ``x_t = x_{t-1} + d_t + eps``, ``eps ~ N(0, sigma_t^2 I)``, with ``d_t`` the
+tracked displacement (human) or ``J(q) qdot dt`` (robot), and
+
+    sigma_t = sqrt(diffusion^2 dt + (fraction |d_t|)^2).
+
+The diffusion term is a floor that keeps a still hand's belief from collapsing onto
+duplicated particles; the proportional term is a Weber-like law: people misjudge the
+extent of their own movement by a roughly constant fraction of it (proprioceptive
+distance judgements err by ~10 %), and a robot's odometry by much less.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from blindsearch.scene import Scene
+
+LN2 = float(np.log(2.0))
+
+
+def _xlogx(p: np.ndarray) -> np.ndarray:
+    # 0 log 0 = 0; p is clipped below so log never sees 0.
+    return p * np.log(np.maximum(p, 1e-300))
+
+
+def jsd_bits(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Jensen-Shannon divergence in bits between multinomials along the last axis.
+
+    ``p`` and ``q`` broadcast against each other, e.g. ``p`` (4,) and ``q`` (N, 4).
+    """
+    p = np.asarray(p, dtype=float)
+    q = np.asarray(q, dtype=float)
+    m = 0.5 * (p + q)
+    # JSD = H(m) - (H(p) + H(q)) / 2, in nats, then to bits.
+    out = (-np.sum(_xlogx(m), axis=-1)
+           + 0.5 * np.sum(_xlogx(p), axis=-1)
+           + 0.5 * np.sum(_xlogx(q), axis=-1)) / LN2
+    return np.clip(out, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class TouchModel:
+    """Touch likelihood ``p(z | x) = max(1 - JSD_2(M_r || M_v(x)), floor)``, 0 where infeasible.
+
+    Parameters
+    ----------
+    scene : Scene
+        The map: gives ``M_v`` and feasibility.
+    floor : float
+        Likelihood floor (default 1e-3). A particle whose virtual sensation disagrees
+        completely with the real one is down-weighted 1000x per step, not killed: one
+        spurious sensation must not wipe out a correct belief, while a few consecutive
+        disagreeing steps are decisive.
+    """
+
+    scene: Scene
+    floor: float = 1e-3
+
+    def likelihood(self, points: np.ndarray, sensation: np.ndarray) -> np.ndarray:
+        """(N,) likelihoods of the real ``sensation`` (4,) at ``points`` (N, 3)."""
+        return np.exp(self.loglik(points, sensation))
+
+    def loglik(self, points: np.ndarray, sensation: np.ndarray) -> np.ndarray:
+        """(N,) log-likelihoods; ``-inf`` at infeasible points."""
+        pts = np.atleast_2d(points)
+        mr = np.asarray(sensation, dtype=float).reshape(4)
+        mv = self.scene.sensation(pts)
+        lik = np.maximum(1.0 - jsd_bits(mr, mv), self.floor)
+        ll = np.log(lik)
+        ll[~self.scene.feasible(pts)] = -np.inf
+        return ll
+
+    @property
+    def log_floor(self) -> float:
+        return float(np.log(self.floor))
+
+
+@dataclass(frozen=True)
+class MotionModel:
+    """Gaussian random-walk motion noise around the measured displacement.
+
+    ``sigma = sqrt(diffusion^2 dt + (fraction |d|)^2)`` metres per step.
+
+    Parameters
+    ----------
+    diffusion : float
+        m / sqrt(s). Human default 0.003 (0.3 mm per step at 100 Hz).
+    fraction : float
+        Proportional error of the displacement. Human default 0.1.
+    """
+
+    diffusion: float = 0.003
+    fraction: float = 0.1
+
+    def noise_std(self, displacement: np.ndarray, dt: float) -> float:
+        d = float(np.linalg.norm(np.asarray(displacement, dtype=float)))
+        return float(np.sqrt(self.diffusion ** 2 * max(dt, 0.0) + (self.fraction * d) ** 2))
+
+
+HUMAN_MOTION = MotionModel(diffusion=0.003, fraction=0.1)
+"""Default for tracked human hands."""
+
+ROBOT_MOTION = MotionModel(diffusion=0.0005, fraction=0.01)
+"""Default for a robot's forward kinematics (``J(q) qdot``): very low noise."""

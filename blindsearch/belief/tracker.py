@@ -1,0 +1,169 @@
+"""BeliefTracker: the particle filter, the belief GMM and its entropy, stepped together.
+
+One call of :meth:`BeliefTracker.step` is one full belief step (predict, update,
+resample/move, belief GMM warm-started from the previous step's modes, entropy bounds)
+and returns a :class:`BeliefSummary`: what the policy needs (x̂, U) and what a log or a
+viewer wants (the GMM, ESS, events).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from blindsearch.belief.entropy import entropy_bounds
+from blindsearch.belief.filter import ParticleFilter
+from blindsearch.belief.gmm import DEFAULT_BANDWIDTH, DEFAULT_COVARIANCE_FLOOR, fit_belief_gmm
+from blindsearch.belief.linalg3 import max_eigval_sym3
+from blindsearch.belief.models import HUMAN_MOTION, MotionModel
+from blindsearch.scene import Box, Scene, StartRegion
+
+
+@dataclass(frozen=True)
+class BeliefSummary:
+    """The belief at one step.
+
+    Attributes
+    ----------
+    x_hat : (3,) array
+        Believed position: mean of the heaviest belief component (m).
+    U : float
+        Uncertainty: the entropy upper bound ``H_upper`` (nats).
+    H_lower, H_upper : float
+        Huber et al. bounds on the belief GMM's entropy (nats).
+    sigma_max : float
+        Largest standard deviation of the heaviest component (m).
+    n_modes : int
+        Number of belief components.
+    ess : float
+        Effective sample size after weighting, before any resampling.
+    resampled, reinit : bool
+        Whether this step resampled / reinitialised on total degeneracy.
+    weights, means, covariances : arrays (K,), (K, 3), (K, 3, 3)
+        The belief GMM, heaviest first.
+    """
+
+    x_hat: np.ndarray
+    U: float
+    H_lower: float
+    H_upper: float
+    sigma_max: float
+    n_modes: int
+    ess: float
+    resampled: bool
+    reinit: bool
+    weights: np.ndarray = field(repr=False)
+    means: np.ndarray = field(repr=False)
+    covariances: np.ndarray = field(repr=False)
+
+
+_FILTER_KEYS = ("likelihood_floor", "resample_threshold", "resampler", "kernel", "jitter_cap",
+                "n_moves", "uniform_fraction", "model", "degeneracy_threshold")
+
+
+class BeliefTracker:
+    """Particle filter + belief GMM + entropy with warm starts.
+
+    Parameters
+    ----------
+    scene : Scene
+    n_particles : int
+        Default 1000.
+    rng : numpy.random.Generator or int
+    init : Box, StartRegion or (M, 3) array, optional
+        Initial belief (default: uniform over the feasible workspace).
+    motion : MotionModel
+        Gives the motion noise when ``step`` is called without ``noise_std``
+        (default :data:`blindsearch.belief.models.HUMAN_MOTION`).
+    dt : float
+        Seconds per step, for the motion model's diffusion term (default 0.01).
+    bandwidth : float
+        Mean-shift bandwidth (m), default 0.03.
+    covariance_floor : float
+        Smallest component standard deviation (m), default 0.002.
+    n_em_iter, n_seeds : int
+        Belief-GMM settings (see :func:`fit_belief_gmm`).
+    **filter_params
+        Passed to :class:`ParticleFilter` (``likelihood_floor``, ``resample_threshold``,
+        ``resampler``, ``kernel``, ``jitter_cap``, ``n_moves``, ``uniform_fraction``,
+        ``model``).
+    """
+
+    def __init__(self, scene: Scene, n_particles: int = 1000,
+                 rng: np.random.Generator | int | None = None, *,
+                 init: Box | StartRegion | np.ndarray | None = None,
+                 motion: MotionModel = HUMAN_MOTION, dt: float = 0.01,
+                 bandwidth: float = DEFAULT_BANDWIDTH,
+                 covariance_floor: float = DEFAULT_COVARIANCE_FLOOR,
+                 n_em_iter: int = 3, n_seeds: int = 32, **filter_params: Any):
+        unknown = set(filter_params) - set(_FILTER_KEYS)
+        if unknown:
+            raise TypeError(f"unknown BeliefTracker parameters: {sorted(unknown)}")
+        self.scene = scene
+        self.motion = motion
+        self.dt = float(dt)
+        self.bandwidth = float(bandwidth)
+        self.covariance_floor = float(covariance_floor)
+        self.n_em_iter = int(n_em_iter)
+        self.n_seeds = int(n_seeds)
+        self.filter = ParticleFilter(scene, n_particles, rng, init=init, **filter_params)
+        self._summary: BeliefSummary | None = None
+        self._summary = self._summarise()
+
+    # ------------------------------------------------------------------ access
+    @property
+    def particles(self) -> np.ndarray:
+        return self.filter.particles
+
+    @property
+    def weights(self) -> np.ndarray:
+        return self.filter.weights
+
+    @property
+    def rng(self) -> np.random.Generator:
+        return self.filter.rng
+
+    def summary(self) -> BeliefSummary:
+        """The current belief summary, without stepping."""
+        assert self._summary is not None
+        return self._summary
+
+    def reset(self, init: Box | StartRegion | np.ndarray | None = None) -> BeliefSummary:
+        """Start again from ``init``; returns the new summary."""
+        self.filter.reset(init)
+        self._summary = None
+        self._summary = self._summarise()
+        return self._summary
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, displacement: Any, sensation: Any, noise_std: float | None = None
+             ) -> BeliefSummary:
+        """One full belief step: predict by ``displacement`` (3,), update with ``sensation``
+        (4,), refit the belief GMM, compute the entropy bounds.
+
+        ``noise_std`` (m per step) defaults to the motion model's value for this
+        displacement and ``dt``.
+        """
+        d = np.asarray(displacement, dtype=float).reshape(3)
+        if noise_std is None:
+            noise_std = self.motion.noise_std(d, self.dt)
+        self.filter.predict(d, noise_std)
+        self.filter.update(sensation)
+        self._summary = self._summarise()
+        return self._summary
+
+    def _summarise(self) -> BeliefSummary:
+        pf = self.filter
+        prev = None if self._summary is None else self._summary.means
+        w, mu, cov = fit_belief_gmm(pf.particles, pf.weights, self.bandwidth,
+                                    init_modes=prev, n_seeds=self.n_seeds,
+                                    n_em_iter=self.n_em_iter,
+                                    covariance_floor=self.covariance_floor)
+        lo, hi = entropy_bounds(w, mu, cov)
+        sigma = float(np.sqrt(max(float(max_eigval_sym3(cov[0])), 0.0)))
+        return BeliefSummary(
+            x_hat=mu[0].copy(), U=hi, H_lower=lo, H_upper=hi, sigma_max=sigma,
+            n_modes=len(w), ess=float(pf.ess_observed), resampled=bool(pf.resampled),
+            reinit=bool(pf.reinit), weights=w, means=mu, covariances=cov)
