@@ -252,8 +252,11 @@ class Scene:
         return {
             "name": self.name,
             "table": {"center": list(self.table.center), "size": list(self.table.size)},
-            "goal": {"lo": self.goal.lo.tolist(), "hi": self.goal.hi.tolist()},
-            "workspace": {"lo": self.workspace.lo.tolist(), "hi": self.workspace.hi.tolist()},
+            # centre/size, the stored form, so that from_dict(to_dict()) == self exactly
+            # (lo/hi would go through centre = (lo + hi) / 2 and lose the last bits).
+            "goal": {"center": list(self.goal.center), "size": list(self.goal.size)},
+            "workspace": {"center": list(self.workspace.center),
+                          "size": list(self.workspace.size)},
             "start_regions": [
                 {"name": r.name, "center": list(r.center), "spread": list(r.spread)}
                 for r in self.start_regions
