@@ -99,3 +99,33 @@ def test_home_posture_is_probe_down_over_table_centre(scene, model):
     # wam7.md: tool down, tip 0.15 m above the table centre (to the quoted 3 decimals).
     np.testing.assert_allclose(tip, [0.0, 0.0, scene.table_top + 0.15], atol=2e-3)
     assert np.degrees(np.arccos(-axis[2])) < 0.5
+
+
+def test_whole_table_and_margin_reachable_with_probe_within_20_degrees(scene, model):
+    """Every point of a grid over the table top and 3 cm beyond its edges, from resting on
+    the top up to 0.2 m above it, is reached by numerical IK with the probe tilted at most
+    20 degrees, inside the joint ranges and with no link frame low over the table. The tip
+    is checked with the DH chain, independently of the MuJoCo model the IK used."""
+    from blindsearch.control.wam import solve_ik
+
+    data = mujoco.MjData(model)
+    site = model.site("tip").id
+    base = _base(scene)
+    t, top, r = scene.table, scene.table_top, 0.005
+    xs = np.linspace(t.lo[0] - 0.03, t.hi[0] + 0.03, 7)
+    ys = np.linspace(t.lo[1] - 0.03, t.hi[1] + 0.03, 9)
+    zs = top + r + np.array([0.0, 0.1, 0.2])
+    tilts = []
+    for z in zs:
+        for x in xs:
+            for y in ys:
+                target = np.array([x, y, z])
+                res = solve_ik(model, data, site, target)
+                assert np.linalg.norm(dh_tip(res.q, 0.15, base) - target) < 1e-4, target
+                assert res.tilt_deg <= 20.0, (target, res.tilt_deg)
+                assert np.all(res.q >= JOINT_RANGES[:, 0]) and np.all(res.q <= JOINT_RANGES[:, 1])
+                frames = dh_frames(res.q, base)
+                assert frames[2:8, 2, 3].min() > top + 0.09, target  # elbow to wrist
+                tilts.append(res.tilt_deg)
+    # The grid does include points where a vertical probe is out of reach.
+    assert max(tilts) > 1.0

@@ -4,7 +4,7 @@ One call of :meth:`ImpedanceController.compute` per simulation step (1 kHz), bet
 ``mj_step1`` and ``mj_step2`` so the Jacobian, mass matrix and bias forces belong to the state
 being integrated::
 
-    x_ref <- x_ref + v_cmd dt, clipped to the workspace, then to the leash |x_ref - x| <= e_max
+    x_ref <- x_ref + v_cmd dt, clipped to the workspace and to the leash |x_ref - x|_i <= e_max
     F_pos = K (x_ref - x) + D (xdot_ref - xdot)                    (3,)  N
     F_rot = P [k_r theta u + k_lim (theta - tilt_max)+ u - d_r omega]  (2,)  N m
     tau   = J^T [F_pos; F_rot] + N^T M (k_q (q_0 - q) - d_q qdot) + qfrc_bias, clipped
@@ -15,14 +15,19 @@ being integrated::
 * Orientation: a weak spring ``k_r`` pulls the probe towards straight down (``u theta`` is the
   rotation vector from the probe axis to -z); tilt is *allowed*, because with the probe held
   exactly vertical no placement reaches the whole table (wam7.md), but beyond the named
-  ``max_tilt`` (20 degrees) a stiff spring ``k_lim`` pushes back.
+  ``max_tilt`` (30 degrees by default, see ImpedanceGains) a stiff spring ``k_lim`` pushes
+  back.
 * The reference is integrated from the commanded velocity and **leashed**: without the leash
   a velocity command into the table winds the reference down without bound and the normal
-  force grows with it (85 N measured in a prototype). With it the steady pressing force is at
-  most ``K e_max``; ``e_max = leash_fraction * contact_force_limit / K`` keeps headroom for
-  damping and friction transients under the named ``contact_force_limit``. The damping term
-  uses the leashed reference's own velocity, so a command into the table adds no extra
-  push through D either.
+  force grows with it (85 N measured in a prototype). The leash is per axis (a box,
+  ``|x_ref - x|_i <= e_max``), not a ball: with a ball, pressing down shortens the
+  tangential lead, so the tip slid slower than commanded (by mu * |v_z|) and stalled when
+  the downward command exceeded ~3x the tangential one; with the box the tangential lead is
+  free to reach what friction needs. On the axis-aligned table faces the steady normal force
+  is then at most ``K e_max`` with ``e_max = leash_fraction * contact_force_limit / K``; the
+  rest of the named ``contact_force_limit`` is headroom for transients. The damping term
+  uses the leashed reference's own velocity, so a command into the table adds no extra push
+  through D either.
 * Posture: a joint-space spring-damper towards ``q_0`` expressed as an acceleration (times M,
   so one gain suits the 10 kg shoulder and the 80 g wrist), projected into the task's
   dynamically consistent nullspace ``N^T = I - J^T Lambda J M^-1``.
@@ -55,6 +60,9 @@ class ImpedanceGains:
         Spring (N m/rad) and damper (N m s/rad) of the probe direction towards straight down.
     max_tilt_deg : float
         Tilt of the probe from vertical (degrees) beyond which ``tilt_limit_stiffness`` acts.
+        The table top and 3 cm beyond its edges need at most ~11 degrees (20 is the tested
+        guarantee); 30 admits the default scene's "front" start region, which begins up to
+        12 cm in front of the near edge and needs up to 27 degrees.
     tilt_limit_stiffness : float
         Extra rotational stiffness (N m/rad) on the tilt beyond ``max_tilt_deg``.
     posture_stiffness, posture_damping : float
@@ -62,19 +70,22 @@ class ImpedanceGains:
     contact_force_limit : float
         The named bound (N) on the contact force the leash guarantees.
     leash_fraction : float
-        e_max = leash_fraction * contact_force_limit / stiffness (the rest is headroom).
+        e_max = leash_fraction * contact_force_limit / stiffness: the steady pressing force
+        is ``leash_fraction * contact_force_limit`` (5 N); the rest is headroom for the force
+        peaks of a fingertip hopping while it slides (10 ms means up to 1.7x the steady
+        force at 10 cm/s, measured).
     """
 
     stiffness: float = 2000.0
     damping: float = 60.0
     rot_stiffness: float = 4.0
     rot_damping: float = 0.4
-    max_tilt_deg: float = 20.0
+    max_tilt_deg: float = 30.0
     tilt_limit_stiffness: float = 60.0
     posture_stiffness: float = 25.0
     posture_damping: float = 10.0
     contact_force_limit: float = 10.0
-    leash_fraction: float = 0.8
+    leash_fraction: float = 0.5
 
     @property
     def leash(self) -> float:
@@ -147,10 +158,8 @@ class ImpedanceController:
         if self.ws_lo is not None:
             np.clip(self.x_ref, self.ws_lo, self.ws_hi, out=self.x_ref)
         e = self.x_ref - x
-        n = float(np.sqrt(e @ e))
-        if n > g.leash:
-            e *= g.leash / n
-            self.x_ref[:] = x + e
+        np.clip(e, -g.leash, g.leash, out=e)
+        self.x_ref[:] = x + e
         self.v_ref[:] = (self.x_ref - prev) / self.dt
 
         # 2. Probe direction: rotation vector u*theta from the axis to straight down.

@@ -35,7 +35,11 @@ Modelling choices (not in Barrett's table; documented in docs/wam.md)
   table omits. Without it the 5-80 g wrist links are so light that the Cartesian damping,
   mapped through J^T D J, makes a 1 kHz explicit control loop unstable.
 * Contact: fingertip/probe against table/goal with friction ``friction`` (0.3, aluminium on
-  wood or laminate), MuJoCo's default soft contact.
+  wood or laminate), elliptic friction cones and a soft, over-damped contact (solref
+  0.03 s, damping ratio 2). Sliding with friction still makes the fingertip hop (contact
+  flickers at ~100 Hz, wam7.md); this choice cut the time out of contact from 47 % to 13 %
+  of the steps at 5 cm/s and the peak normal force from 2.5x to 1.25x the mean (measured,
+  docs/wam.md). The touch sensor debounces what remains.
 """
 
 from __future__ import annotations
@@ -239,9 +243,10 @@ def build_mjcf(scene: Scene, *, probe_length: float = 0.15, tip_radius: float = 
     t, g = scene.table, scene.goal
     xml = f"""<mujoco model="wam7_probe">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{1.0 / sim_rate!r}" integrator="implicitfast" gravity="0 0 -9.81"/>
+  <option timestep="{1.0 / sim_rate!r}" integrator="implicitfast" cone="elliptic"
+          gravity="0 0 -9.81"/>
   <visual><global offwidth="1280" offheight="960"/></visual>
-  <default><geom solref="0.01 1" solimp="0.95 0.99 0.001"/></default>
+  <default><geom solref="0.03 2" solimp="0.95 0.99 0.001"/></default>
   <worldbody>
     <light pos="0 0 2" dir="0 0 -1" directional="true"/>
     <geom name="table" type="box" pos="{_f(t.center)}" size="{_f(t.half)}"
@@ -278,68 +283,83 @@ class IKResult:
         return float(np.degrees(self.tilt))
 
 
-def _pinv_damped(J: np.ndarray, lam: float) -> np.ndarray:
-    # Damped least squares J^T (J J^T + lam^2 I)^-1 via solve (no explicit inverse).
-    JJt = J @ J.T
-    JJt[np.diag_indices_from(JJt)] += lam * lam
-    return np.linalg.solve(JJt, J).T
-
-
 def solve_ik(model, data, site_id: int, target: np.ndarray, q0: np.ndarray | None = None,
-             *, q_posture: np.ndarray = HOME_Q, max_iter: int = 300, tol: float = 1e-6,
-             limit_margin: float = 0.02) -> IKResult:
+             *, q_posture: np.ndarray = HOME_Q, tilt_weight: float = 0.03,
+             posture_weight: float = 1e-3, limit_margin: float = 0.02) -> IKResult:
     """Fingertip at ``target`` with the probe as close to straight down as reachable.
 
-    Task priority (damped least squares): 1. tip position; 2. probe direction towards -z
-    (in the nullspace of 1); 3. posture towards ``q_posture`` (in the nullspace of both).
-    So the probe tilts only as far as the position requires. Joint angles are clipped to
-    their ranges shrunk by ``limit_margin`` (rad). ``data`` is used as scratch: pass an
-    MjData that is not being simulated.
+    Bounded nonlinear least squares (``scipy.optimize.least_squares``, trust region
+    reflective, analytic Jacobian) over the joint angles, within their ranges shrunk by
+    ``limit_margin`` (rad), on the residual ``[x_tip - target; w_t (a - a_down);
+    w_q (q - q_posture)]`` where ``a`` is the probe axis. The small weights make the
+    position the priority: the probe tilts only as far as the position needs, and the
+    posture term only picks among the redundant solutions. A second pass with the weights
+    divided by 100 polishes the position where vertical is out of reach. ``data`` is used
+    as scratch: pass an MjData that is not being simulated.
     """
     import mujoco
+    from scipy.optimize import least_squares
 
     nv = model.nv
-    q = np.array(HOME_Q if q0 is None else q0, dtype=float)
     lo = model.jnt_range[:nv, 0] + limit_margin
     hi = model.jnt_range[:nv, 1] - limit_margin
+    target = np.asarray(target, dtype=float)
+    down = np.array([0.0, 0.0, -1.0])
     jacp = np.zeros((3, nv))
     jacr = np.zeros((3, nv))
-    eye = np.eye(nv)
-    target = np.asarray(target, dtype=float)
-    err = np.inf
-    it = 0
-    for it in range(1, max_iter + 1):  # noqa: B007 - the count is reported
+    r = np.zeros(6 + nv)
+    jac = np.zeros((6 + nv, nv))
+    q_post = np.asarray(q_posture, dtype=float)
+
+    def kin(q):
         data.qpos[:nv] = q
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
-        x = data.site_xpos[site_id]
+
+    def make(wt, wq):
+        def fun(q):
+            kin(q)
+            axis = data.site_xmat[site_id].reshape(3, 3)[:, 2]
+            r[:3] = data.site_xpos[site_id] - target
+            r[3:6] = wt * (axis - down)
+            r[6:] = wq * (q - q_post)
+            return r.copy()
+
+        def dfun(q):
+            kin(q)
+            axis = data.site_xmat[site_id].reshape(3, 3)[:, 2]
+            mujoco.mj_jacSite(model, data, jacp, jacr, site_id)
+            jac[:3] = jacp
+            # d(axis)/dq = omega x axis per unit joint rate = -[axis]x jacr
+            jac[3:6] = wt * np.cross(jacr.T, axis).T
+            jac[6:] = wq * np.eye(nv)
+            return jac.copy()
+
+        return fun, dfun
+
+    seeds = [np.asarray(HOME_Q if q0 is None else q0, dtype=float)]
+    if q0 is not None:
+        seeds.append(np.asarray(q_post, dtype=float))
+    best = None
+    nfev = 0
+    for seed in seeds:
+        q = np.clip(seed, lo, hi)
+        for wt, wq in ((tilt_weight, posture_weight),
+                       (tilt_weight / 100, posture_weight / 100)):
+            fun, dfun = make(wt, wq)
+            sol = least_squares(fun, q, jac=dfun, bounds=(lo, hi), method="trf",
+                                xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
+            q = sol.x
+            nfev += sol.nfev
+        kin(q)
+        err = float(np.linalg.norm(data.site_xpos[site_id] - target))
         axis = data.site_xmat[site_id].reshape(3, 3)[:, 2]
-        e_p = target - x
-        err = float(np.sqrt(e_p @ e_p))
-        mujoco.mj_jacSite(model, data, jacp, jacr, site_id)
-        # Direction error: rotation vector from the axis to -z (its part normal to the axis).
-        e_r = np.cross(axis, (0.0, 0.0, -1.0))
-        if err < tol and np.sqrt(e_r @ e_r) < 1e-7:
+        tilt = float(np.arccos(np.clip(-axis[2], -1.0, 1.0)))
+        if best is None or (err, tilt) < (best.error, best.tilt):
+            best = IKResult(q=q.copy(), error=err, tilt=tilt, iterations=nfev)
+        if err < 1e-6:
             break
-        Jp_pinv = _pinv_damped(jacp, 1e-3)
-        dq = Jp_pinv @ e_p
-        N1 = eye - Jp_pinv @ jacp
-        Jr = jacr @ N1
-        Jr_pinv = _pinv_damped(Jr, 1e-2)
-        dq += Jr_pinv @ (e_r - jacr @ dq)
-        N2 = N1 - Jr_pinv @ Jr
-        dq += N2 @ (0.1 * (q_posture - q))
-        step = float(np.max(np.abs(dq)))
-        if step > 0.2:
-            dq *= 0.2 / step
-        q = np.clip(q + dq, lo, hi)
-    data.qpos[:nv] = q
-    mujoco.mj_kinematics(model, data)
-    x = data.site_xpos[site_id]
-    axis = data.site_xmat[site_id].reshape(3, 3)[:, 2]
-    err = float(np.linalg.norm(target - x))
-    tilt = float(np.arccos(np.clip(-axis[2], -1.0, 1.0)))
-    return IKResult(q=q, error=err, tilt=tilt, iterations=it)
+    return best
 
 
 # --------------------------------------------------------------------------- the arm
@@ -512,6 +532,11 @@ class WamArm:
         d.ctrl[:] = 0.0
         mujoco.mj_forward(self.model, d)
         self.controller.reset(d.site_xpos[self.site_id])
+        # The nullspace posture is the placed posture (the IK's choice among the redundant
+        # solutions, itself drawn towards HOME_Q): a posture the arm is not in would start a
+        # nullspace motion, whose velocity-product term J' qdot (not compensated by a plain
+        # impedance law) pushes the tip by ~1 mm.
+        self.controller.q_posture[:] = q
         self.touch.reset()
         self.odometer.take()
 
