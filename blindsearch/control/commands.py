@@ -1,0 +1,119 @@
+"""CLI: ``blindsearch rollout``: closed-loop runs of a controller on the simulated arm."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from blindsearch.errors import BadInput
+
+CONTROLLERS = ("gmr", "gmr-plain", "greedy", "hybrid", "infogain")
+
+
+def _vec3(text: str) -> tuple[float, float, float]:
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected x,y,z (three numbers), got {text!r}") \
+            from None
+    if len(vals) != 3:
+        raise argparse.ArgumentTypeError(f"expected x,y,z (three numbers), got {text!r}")
+    return vals  # type: ignore[return-value]
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``rollout`` to the ``blindsearch`` command line."""
+    p = subparsers.add_parser(
+        "rollout", help="run a search controller in closed loop on the simulated arm",
+        description="Run N seeded closed-loop searches (belief filter + controller + arm) "
+                    "and write DIR/run_XXX/{trajectory.parquet,summary.json}, "
+                    "DIR/summary.parquet, DIR/trajectories.png and DIR/config.json.")
+    p.add_argument("model", nargs="?", type=Path, default=None, metavar="MODEL",
+                   help="policy model (from 'blindsearch fit' / 'import-model', or an "
+                        "authors' folder with mu/sigma/pi.txt); not needed for greedy, "
+                        "infogain")
+    p.add_argument("--controller", "-c", choices=CONTROLLERS, default="gmr",
+                   help="controller (default gmr)")
+    p.add_argument("--runs", "-n", type=int, default=10, help="number of runs (default 10)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--start-region", default=None, metavar="R",
+                       help="start region name (default: the scene's regions in turn)")
+    where.add_argument("--start", type=_vec3, default=None, metavar="X,Y,Z",
+                       help="fixed start of the fingertip (m, table frame)")
+    p.add_argument("--belief-init", default=None, choices=("region", "workspace", "perfect"),
+                   help="initial belief: uniform over the start region (default for "
+                        "region starts), the workspace (default for --start), or perfect")
+    p.add_argument("--teleport", type=_vec3, default=None, metavar="X,Y,Z",
+                   help="fault injection: move the true tip there once localised")
+    p.add_argument("--teleport-at", type=float, default=None, metavar="T",
+                   help="teleport at time T (s) instead of once localised")
+    p.add_argument("--teleport-below", type=float, default=0.01, metavar="S",
+                   help="'localised': sigma_max below S metres (default 0.01)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="worker processes (0: all cores; default 1)")
+    p.add_argument("--arm", choices=("wam", "point"), default=None,
+                   help="embodiment: the MuJoCo WAM (default when available) or the "
+                        "kinematic point probe")
+    p.add_argument("--scene", type=Path, default=None, help="scene TOML (default: built in)")
+    p.add_argument("--particles", type=int, default=1000, help="filter particles (1000)")
+    p.add_argument("--time-budget", type=float, default=120.0,
+                   help="simulated seconds per run (default 120)")
+    p.add_argument("--belief-every", type=int, default=2,
+                   help="belief update every N control periods (default 2: 50 Hz)")
+    p.add_argument("--kp", type=float, default=0.5, help="speed gain (1/s, default 0.5)")
+    p.add_argument("--beta-min", type=float, default=0.01, help="min speed (m/s, 0.01)")
+    p.add_argument("--beta-max", type=float, default=0.05, help="max speed (m/s, 0.05)")
+    p.add_argument("--temperature", type=float, default=1.0,
+                   help="direction-consistency temperature of gmr/hybrid (default 1)")
+    p.add_argument("--hybrid-threshold", type=float, default=0.062,
+                   help="hybrid: switch to greedy below this rescaled U (default 0.062)")
+    p.add_argument("--record-particles", type=int, default=0, metavar="N",
+                   help="keep N particles every 10 belief steps for the viewer (default 0)")
+    p.set_defaults(func=cmd_rollout)
+
+
+def cmd_rollout(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from blindsearch.control.loop import default_arm
+    from blindsearch.control.rollout import aggregate, run_rollouts
+    from blindsearch.scene import Scene
+
+    scene = Scene.load(args.scene) if args.scene else Scene.default()
+    if args.model is None and args.controller in ("gmr", "gmr-plain", "hybrid"):
+        raise BadInput(f"controller '{args.controller}' needs a MODEL")
+    if args.model is not None and not args.model.exists():
+        raise BadInput("no such model", args.model)
+    if args.particles < 10:
+        raise BadInput("--particles must be at least 10")
+    if args.time_budget <= 0:
+        raise BadInput("--time-budget must be positive")
+    if args.start is not None and not bool(scene.feasible(np.asarray(args.start))[0]):
+        raise BadInput(f"start {args.start} is outside the workspace or inside a solid")
+    arm = args.arm or default_arm()
+    params: dict = {"kp": args.kp, "beta_min": args.beta_min, "beta_max": args.beta_max}
+    if args.controller in ("gmr", "gmr-plain", "hybrid"):
+        params["temperature"] = args.temperature
+    if args.controller == "hybrid":
+        params["threshold"] = args.hybrid_threshold
+    teleport = None
+    if args.teleport is not None:
+        teleport = {"target": list(args.teleport), "at_time": args.teleport_at,
+                    "below": args.teleport_below}
+    episode = {"n_particles": args.particles, "time_budget": args.time_budget,
+               "belief_every": args.belief_every, "init": args.belief_init,
+               "record_particles": args.record_particles}
+    table = run_rollouts(str(args.model) if args.model is not None else None,
+                         args.controller, args.runs, args.out, scene=scene,
+                         start_region=args.start_region, start=args.start, teleport=teleport,
+                         seed=args.seed, workers=args.workers, arm=arm,
+                         controller_params=params, episode=episode)
+    by = ("controller", "start_region") if table["start_region"].notna().any() else \
+        ("controller",)
+    agg = aggregate(table, by=by)
+    print(agg.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+    print(f"wrote {args.out} ({len(table)} runs, arm {arm})", file=sys.stderr)
+    return 0
