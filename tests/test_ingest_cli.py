@@ -240,3 +240,24 @@ def test_cli_subprocess_bad_input(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and str(p) in proc.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_sample_take_in_data(tmp_path, capsys):
+    """data/sample_take.csv: a scripted search recorded off the table's origin; with its
+    calibration it starts in the 'above' region, touches the top, and ends on the goal."""
+    data = Path(__file__).parent.parent / "data"
+    rc, out, err = run(["ingest", data / "sample_take.csv", "--transform",
+                        data / "sample_transform.toml", "--out", tmp_path / "ds"], capsys)
+    assert rc == 0, err
+    ds = read_dataset(tmp_path / "ds")
+    ep = ds.episode(0)
+    assert ds.meta(0)["start_region"] == "above" and ds.meta(0)["subject"] == "demo"
+    v = ep[ep["valid"]]
+    xyz = v[["x", "y", "z"]].to_numpy()
+    scene = ds.scene
+    assert scene.start_region("above").contains(xyz[0])[0]
+    assert scene.goal_touched(xyz[-1:])[0] and not scene.goal_touched(xyz[:1])[0]
+    touching = scene.sensation(xyz)[:, 3] < 0.5
+    assert 0.5 < touching.mean() < 0.95  # most of the search is in contact
+    assert scene.feasible(xyz).mean() > 0.99
+    assert int((~ep["valid"]).sum()) == 36  # the 0.3 s occlusion; the short ones are filled
