@@ -261,3 +261,22 @@ def test_sample_take_in_data(tmp_path, capsys):
     assert 0.5 < touching.mean() < 0.95  # most of the search is in contact
     assert scene.feasible(xyz).mean() > 0.99
     assert int((~ep["valid"]).sum()) == 36  # the 0.3 s occlusion; the short ones are filled
+
+
+def test_export_and_info_bad_input(tmp_path, capsys):
+    rc, _, err = run(["info", tmp_path / "nope"], capsys)
+    assert rc == 2 and "nope" in err and err.count("\n") == 1
+    rc, _, err = run(["export", tmp_path / "nope", "--format", "mcap", "--out", tmp_path / "o"],
+                     capsys)
+    assert rc == 2 and not (tmp_path / "o").exists()
+    src = synthetic(tmp_path / "ds")
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "keep.txt").write_text("x")
+    rc, _, err = run(["export", src, "--format", "mcap", "--out", foreign], capsys)
+    assert rc == 2 and "refusing to replace" in err
+    assert [p.name for p in foreign.iterdir()] == ["keep.txt"]
+    # a previous export is replaced
+    assert run(["export", src, "--format", "mcap", "--out", tmp_path / "e"], capsys)[0] == 0
+    assert run(["export", src, "--format", "motive-csv", "--out", tmp_path / "e"], capsys)[0] == 0
+    assert sorted(p.suffix for p in (tmp_path / "e").iterdir()) == [".csv"] * 4 + [".json"] * 5
