@@ -186,6 +186,10 @@ class Scene:
             raise BadInput("no such scene file", path) from None
         except tomllib.TOMLDecodeError as e:
             raise BadInput(f"not valid TOML ({e})", path) from None
+        except UnicodeDecodeError:
+            raise BadInput("not a text (TOML) file", path) from None
+        except OSError as e:  # a directory, no permission, ...
+            raise BadInput(f"cannot read scene file ({e.strerror})", path) from None
         return cls.from_dict(data, source=str(path))
 
     @classmethod

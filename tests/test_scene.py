@@ -53,6 +53,11 @@ def test_scene_round_trip_and_bad_files(tmp_path):
         Scene.load(p)
     with pytest.raises(BadInput, match="no such scene file"):
         Scene.load(tmp_path / "nope.toml")
+    with pytest.raises(BadInput, match="cannot read scene file"):
+        Scene.load(tmp_path)  # a directory
+    p.write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(BadInput):
+        Scene.load(p)
 
 
 # Contact is sig((cd - d) / cw) with d the distance to the box; b_a = sig((fr - s_a) / fw)
