@@ -135,7 +135,7 @@ def read_mcap(path: str | Path, topic: str | None = None) -> Track:
         except corrupt as e:
             raise BadInput(f"not an MCAP file ({type(e).__name__}: {e})", path, "byte 0") from None
         try:
-            header = reader.get_header()
+            reader.get_header()  # checks the header record
             summary = reader.get_summary()
         except corrupt as e:
             raise BadInput(f"not a complete MCAP file ({type(e).__name__}: {e}; truncated?)",
@@ -143,7 +143,6 @@ def read_mcap(path: str | Path, topic: str | None = None) -> Track:
         if summary is None:
             raise BadInput("MCAP file has no summary section (truncated or still being "
                            "recorded?)", path, f"{size} bytes")
-        del header
         channels = summary.channels
         schemas = summary.schemas
         pose_topics = {c.topic: _kind(c, schemas.get(c.schema_id)) for c in channels.values()}
@@ -247,7 +246,7 @@ def read_mcap(path: str | Path, topic: str | None = None) -> Track:
     return Track(
         frames=frames, source=str(path), fps=meta_num("fps", float),
         n_frames=meta_num("frame_count", int), start_time=t0 / 1e9, meta=episode_meta,
-        info={"format": f"mcap-{kind}", "topic": topic, "profile": "", "start_time_ns": t0},
+        info={"format": f"mcap-{kind}", "topic": topic, "start_time_ns": t0},
     )
 
 

@@ -160,8 +160,8 @@ def _on_grid(t: np.ndarray, fps: float, tol: float) -> np.ndarray | None:
     return k
 
 
-def _interp_quat(tq: np.ndarray, q: np.ndarray, t_out: np.ndarray, a: np.ndarray,
-                 w: np.ndarray) -> np.ndarray:
+def _interp_quat(q: np.ndarray, a: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """nlerp between q[a] and q[a + 1] at fractions w, the shorter way round."""
     qa = q[a]
     qb = q[np.minimum(a + 1, len(q) - 1)]
     sign = np.where(np.sum(qa * qb, axis=1) < 0, -1.0, 1.0)
@@ -275,7 +275,7 @@ def regularise(track: Track, fps: float, max_gap: float = DEFAULT_MAX_GAP,
         pos[hit] = vv[a_c[hit], :3]
         out_vals[use, :3] = pos[use]
         if has_q:
-            q = _interp_quat(tv, vv[:, 3:], t_out, a_c, np.where(hit, 0.0, w))
+            q = _interp_quat(vv[:, 3:], a_c, np.where(hit, 0.0, w))
             out_vals[use, 3:] = q[use]
         out_valid = use
         interpolated = bridged & ~consecutive
