@@ -40,6 +40,7 @@ and ``numpy.linalg.solve`` on the 5x5 task matrix, never an inverse.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -121,7 +122,8 @@ class ImpedanceController:
         self.ws_lo = None if workspace is None else np.asarray(workspace[0], dtype=float)
         self.ws_hi = None if workspace is None else np.asarray(workspace[1], dtype=float)
         self.lo, self.hi = model.actuator_ctrlrange[:, 0].copy(), model.actuator_ctrlrange[:, 1]
-        self.cos_tilt_max = float(np.cos(np.radians(self.gains.max_tilt_deg)))
+        self.tilt_max = math.radians(self.gains.max_tilt_deg)
+        self.leash = self.gains.leash
         # Preallocated work arrays.
         self.x_ref = np.zeros(3)
         self.v_ref = np.zeros(3)
@@ -131,8 +133,11 @@ class ImpedanceController:
         self.F = np.zeros(5)
         self.P = np.zeros((2, 3))
         self.MinvJT = np.zeros((5, nv))  # rows: M^-1 J^T, transposed (mj_solveM works on rows)
-        self.tau0 = np.zeros((1, nv))
-        self.Minv_tau0 = np.zeros((1, nv))
+        self._lam_inv = np.zeros((5, 5))
+        self._a0 = np.zeros(nv)
+        self._tau0 = np.zeros(nv)
+        self._e = np.zeros(3)
+        self._prev = np.zeros(3)
         self.tau = np.zeros(nv)
         self.xdot = np.zeros(3)
         self.omega = np.zeros(3)
@@ -146,60 +151,79 @@ class ImpedanceController:
     def compute(self, v_cmd: np.ndarray) -> np.ndarray:
         """Torques for one simulation step (also written to ``data.ctrl``); returns them."""
         m, d, g = self.model, self.data, self.gains
-        x = d.site_xpos[self.site_id]
-        axis = d.site_xmat[self.site_id].reshape(3, 3)[:, 2]  # probe axis, base to tip
-        mujoco.mj_jacSite(m, d, self.jacp, self.jacr, self.site_id)
+        sid = self.site_id
+        x = d.site_xpos[sid]
+        R = d.site_xmat[sid]                  # row-major 3x3; column 2 is the probe axis
+        ax, ay, az = float(R[2]), float(R[5]), float(R[8])
+        mujoco.mj_jacSite(m, d, self.jacp, self.jacr, sid)
         np.dot(self.jacp, d.qvel, out=self.xdot)
         np.dot(self.jacr, d.qvel, out=self.omega)
 
         # 1. Reference: integrate the command, keep it in the workspace and on the leash.
-        prev = self.x_ref.copy()
-        self.x_ref += v_cmd * self.dt
+        e, prev = self._e, self._prev
+        prev[:] = self.x_ref
+        self.x_ref += self.dt * v_cmd
         if self.ws_lo is not None:
-            np.clip(self.x_ref, self.ws_lo, self.ws_hi, out=self.x_ref)
-        e = self.x_ref - x
-        np.clip(e, -g.leash, g.leash, out=e)
-        self.x_ref[:] = x + e
-        self.v_ref[:] = (self.x_ref - prev) / self.dt
+            np.maximum(self.x_ref, self.ws_lo, out=self.x_ref)
+            np.minimum(self.x_ref, self.ws_hi, out=self.x_ref)
+        np.subtract(self.x_ref, x, out=e)
+        np.minimum(e, self.leash, out=e)
+        np.maximum(e, -self.leash, out=e)
+        np.add(x, e, out=self.x_ref)
+        np.subtract(self.x_ref, prev, out=self.v_ref)
+        self.v_ref /= self.dt
 
-        # 2. Probe direction: rotation vector u*theta from the axis to straight down.
-        down = np.array([0.0, 0.0, -1.0])
-        c = float(np.clip(-axis[2], -1.0, 1.0))
-        self.tilt = float(np.arccos(c))
-        u = np.cross(axis, down)
-        s = float(np.sqrt(u @ u))
-        # P: two unit vectors perpendicular to the probe axis (rows).
-        ref = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        p1 = np.cross(axis, ref)
-        p1 /= np.sqrt(p1 @ p1)
-        self.P[0] = p1
-        self.P[1] = np.cross(axis, p1)
-        torque = -g.rot_damping * self.omega
+        # 2. Probe direction. Rotation from the axis a to straight down: u = a x (0,0,-1)
+        #    = (-a_y, a_x, 0), |u| = sin(tilt). P: two unit vectors normal to a (rows).
+        c = min(1.0, max(-1.0, -az))
+        self.tilt = tilt = math.acos(c)
+        s = math.hypot(ax, ay)
+        if abs(ax) < 0.9:                     # p1 = a x e_x, else a x e_y
+            p = (0.0, az, -ay)
+        else:
+            p = (-az, 0.0, ax)
+        n = math.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2])
+        p1 = (p[0] / n, p[1] / n, p[2] / n)
+        p2 = (ay * p1[2] - az * p1[1], az * p1[0] - ax * p1[2], ax * p1[1] - ay * p1[0])
+        P = self.P
+        P[0] = p1
+        P[1] = p2
+        w = self.omega
+        tq = -g.rot_damping * w
         if s > 1e-12:
-            k = g.rot_stiffness * self.tilt
-            if c < self.cos_tilt_max:
-                k += g.tilt_limit_stiffness * (self.tilt - np.radians(g.max_tilt_deg))
-            torque += (k / s) * u
+            k = g.rot_stiffness * tilt
+            if tilt > self.tilt_max:
+                k += g.tilt_limit_stiffness * (tilt - self.tilt_max)
+            tq[0] -= k * ay / s
+            tq[1] += k * ax / s
 
         # 3. Task wrench and Jacobian (3 translations + 2 tilts).
-        self.F[:3] = g.stiffness * e + g.damping * (self.v_ref - self.xdot)
-        self.F[3:] = self.P @ torque
+        F = self.F
+        np.subtract(self.v_ref, self.xdot, out=F[:3])
+        F[:3] *= g.damping
+        F[:3] += g.stiffness * e
+        np.dot(P, tq, out=F[3:])
         self.J[:3] = self.jacp
-        np.dot(self.P, self.jacr, out=self.J[3:])
-        np.dot(self.J.T, self.F, out=self.tau)
+        np.dot(P, self.jacr, out=self.J[3:])
+        np.dot(F, self.J, out=self.tau)
 
-        # 4. Posture in the dynamically consistent nullspace: tau0 - J^T Lambda J M^-1 tau0.
-        mujoco.mj_solveM(m, d, self.MinvJT, self.J)          # rows of (M^-1 J^T)^T = J M^-1
-        lam_inv = self.J @ self.MinvJT.T                        # J M^-1 J^T (5x5)
-        self.tau0[0] = g.posture_stiffness * (self.q_posture - d.qpos) \
-            - g.posture_damping * d.qvel
-        mujoco.mj_mulM(m, d, self.tau0[0], self.tau0[0].copy())  # acceleration -> torque
-        mujoco.mj_solveM(m, d, self.Minv_tau0, self.tau0)
-        y = np.linalg.solve(lam_inv + 1e-9 * np.eye(5), self.J @ self.Minv_tau0[0])
-        self.tau += self.tau0[0] - self.J.T @ y
+        # 4. Posture in the dynamically consistent nullspace. With the posture acceleration
+        #    a0 and tau0 = M a0: N^T tau0 = tau0 - J^T Lambda J M^-1 tau0 = tau0 - J^T y,
+        #    (J M^-1 J^T) y = J a0.
+        a0 = self._a0
+        np.subtract(self.q_posture, d.qpos, out=a0)
+        a0 *= g.posture_stiffness
+        a0 -= g.posture_damping * d.qvel
+        mujoco.mj_mulM(m, d, self._tau0, a0)
+        mujoco.mj_solveM(m, d, self.MinvJT, self.J)          # rows: (M^-1 J^T)^T = J M^-1
+        np.dot(self.J, self.MinvJT.T, out=self._lam_inv)     # J M^-1 J^T (5x5)
+        y = np.linalg.solve(self._lam_inv, self.J @ a0)
+        self.tau += self._tau0
+        self.tau -= y @ self.J
 
         # 5. Bias compensation and actuator limits.
         self.tau += d.qfrc_bias
-        np.clip(self.tau, self.lo, self.hi, out=self.tau)
+        np.minimum(self.tau, self.hi, out=self.tau)
+        np.maximum(self.tau, self.lo, out=self.tau)
         d.ctrl[:] = self.tau
         return self.tau

@@ -36,10 +36,12 @@ Modelling choices (not in Barrett's table; documented in docs/wam.md)
   mapped through J^T D J, makes a 1 kHz explicit control loop unstable.
 * Contact: fingertip/probe against table/goal with friction ``friction`` (0.3, aluminium on
   wood or laminate), elliptic friction cones and a soft, over-damped contact (solref
-  0.03 s, damping ratio 2). Sliding with friction still makes the fingertip hop (contact
-  flickers at ~100 Hz, wam7.md); this choice cut the time out of contact from 47 % to 13 %
-  of the steps at 5 cm/s and the peak normal force from 2.5x to 1.25x the mean (measured,
-  docs/wam.md). The touch sensor debounces what remains.
+  0.05 s, damping ratio 2). Sliding with friction makes the fingertip hop (the contact
+  flickers at ~100 Hz, wam7.md; it does not depend on the controller's gains or on the
+  simulation rate, only on friction and contact softness). With MuJoCo's stiffer default
+  contact the tip was out of contact in 47 % of the steps at 5 cm/s and the 10 ms mean
+  normal force peaked at 2.5x its mean; with this one 12 % and 1.3x (docs/wam.md). The
+  touch sensor debounces what remains.
 """
 
 from __future__ import annotations
@@ -246,7 +248,7 @@ def build_mjcf(scene: Scene, *, probe_length: float = 0.15, tip_radius: float = 
   <option timestep="{1.0 / sim_rate!r}" integrator="implicitfast" cone="elliptic"
           gravity="0 0 -9.81"/>
   <visual><global offwidth="1280" offheight="960"/></visual>
-  <default><geom solref="0.03 2" solimp="0.95 0.99 0.001"/></default>
+  <default><geom solref="0.05 2" solimp="0.95 0.99 0.001"/></default>
   <worldbody>
     <light pos="0 0 2" dir="0 0 -1" directional="true"/>
     <geom name="table" type="box" pos="{_f(t.center)}" size="{_f(t.half)}"
@@ -586,19 +588,20 @@ class WamArm:
             self.odometer.add(self.controller.xdot, dt)
             mujoco.mj_step2(m, d)
             f = 0.0
-            for i in range(d.ncon):
-                c = d.contact[i]
-                g1, g2 = c.geom1, c.geom2
-                if g1 == tip_g or g2 == tip_g:
-                    other = g2 if g1 == tip_g else g1
-                    if other == tg:
-                        self._raw[0] = True
-                    elif other == gg:
-                        self._raw[1] = True
-                elif not (g1 == probe_g or g2 == probe_g):
-                    continue
-                mujoco.mj_contactForce(m, d, i, self._f6)
-                f += self._f6[0]
+            if d.ncon:
+                g1s, g2s = d.contact.geom1, d.contact.geom2
+                for i in range(d.ncon):
+                    g1, g2 = g1s[i], g2s[i]
+                    if g1 == tip_g or g2 == tip_g:
+                        other = g2 if g1 == tip_g else g1
+                        if other == tg:
+                            self._raw[0] = True
+                        elif other == gg:
+                            self._raw[1] = True
+                    elif not (g1 == probe_g or g2 == probe_g):
+                        continue
+                    mujoco.mj_contactForce(m, d, i, self._f6)
+                    f += self._f6[0]
             f_sum += f
             f_max = max(f_max, f)
         # Sensation from the state at the end of the period (needs fresh kinematics).
