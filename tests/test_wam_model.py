@@ -129,3 +129,31 @@ def test_whole_table_and_margin_reachable_with_probe_within_20_degrees(scene, mo
                 tilts.append(res.tilt_deg)
     # The grid does include points where a vertical probe is out of reach.
     assert max(tilts) > 1.0
+
+
+def test_any_scene_builds_its_own_table_block_and_placement(scene):
+    """A scene with another table and block: the MJCF carries exactly its boxes, the base
+    stands 0.26 m before its near edge and 0.03 m below its top, and the arm lands on it."""
+    from blindsearch.control.wam import WamArm, arm_points
+    from blindsearch.scene import SURFACE, Box
+
+    other = scene.with_params(table=Box((0.05, -0.04, 0.01), (0.4, 0.6, 0.04)),
+                              goal=Box((0.1, 0.1, 0.045), (0.04, 0.05, 0.03)))
+    arm = WamArm(other)
+    m = arm.model
+    for name, box in (("table", other.table), ("goal", other.goal)):
+        g = m.geom(name)
+        np.testing.assert_allclose(g.pos, box.center, atol=1e-15)
+        np.testing.assert_allclose(g.size, box.half, atol=1e-15)
+    base = m.body("base").pos
+    np.testing.assert_allclose(base, [other.table.lo[0] - 0.26, other.table.center[1],
+                                      other.table_top - 0.03], atol=1e-15)
+    arm.reset([0.05, -0.04, other.table_top + 0.03])
+    for _ in range(120):
+        info = arm.command([0.0, 0.0, -0.05])
+    assert info.sensation[SURFACE] == pytest.approx(1.0)
+    assert info.tip[2] == pytest.approx(other.table_top + arm.tip_radius, abs=1e-3)
+    # The drawing polyline (DH, no MuJoCo) ends at MuJoCo's fingertip.
+    pts = arm_points(info.q, other)
+    np.testing.assert_allclose(pts[-1], info.tip, atol=1e-9)
+    np.testing.assert_allclose(pts[0], base, atol=1e-15)

@@ -50,27 +50,26 @@ def test_debounce_holds_through_chatter_and_releases_after_lift_off(scene):
     sensor = TouchSensor(scene, tip_radius=0.005, touch_distance=0.002, hold_time=0.03)
     top = scene.table_top
     on = np.array([0.0, 0.0, top + 0.005])
-    t = 0.0
-    # Sliding chatter: raw contact on/off every other 10 ms period, tip hopping 20 um.
+    none = np.zeros(2, dtype=bool)
+    # Sliding chatter: raw contact in every other 10 ms period while the tip hops 20 um;
+    # and, between raw contacts, hops 3 mm up (beyond the proximity band): still touching.
     for k in range(40):
-        t += 0.01
-        raw = np.array([k % 2 == 0, False])
-        s, _ = sensor.update(on + [0, 0, 2e-5 * (k % 2)], raw, t)
-        assert s[SURFACE] == pytest.approx(1.0)
-    # Hovering 1.5 mm up with no raw contact: still "touching" (proximity).
-    t += 0.01
-    s, _ = sensor.update(on + [0, 0, 0.0015], np.zeros(2, bool), t)
+        t = 0.01 * (k + 1)
+        touching = k % 2 == 0
+        s, _ = sensor.update(on + [0, 0, 0.0 if touching else 0.003],
+                             np.array([touching, False]), t)
+        assert s[SURFACE] == pytest.approx(1.0), k
+    last_raw = 0.39  # k = 38
+    # Hovering 1.5 mm up with no raw contact for long: still touching (proximity).
+    s, _ = sensor.update(on + [0, 0, 0.0015], none, 0.9)
     assert s[AIR] == 0.0
-    # Lifted 5 mm: the hold keeps contact for 30 ms after the last raw contact, then air.
-    last_raw = t - 0.01  # the last raw contact was at most one period ago
-    felt = []
-    for _ in range(6):
-        t += 0.01
-        s, _ = sensor.update(on + [0, 0, 0.005], np.zeros(2, bool), t)
-        felt.append(s[AIR] == 0.0)
-    assert felt[-1] is False or felt[-1] == np.False_
-    assert not any(f for f, tt in zip(felt, last_raw + 0.01 * np.arange(2, 8), strict=True)
-                   if tt > last_raw + 0.03 + 0.011)
+    sensor.reset()
+    sensor.update(on, np.array([True, False]), last_raw)
+    # Lifted 5 mm: held for hold_time after the last raw contact, air after that.
+    for t in last_raw + 0.01 * np.arange(1, 7):
+        s, _ = sensor.update(on + [0, 0, 0.005], none, t)
+        expect_air = t - last_raw > 0.03 + 1e-9
+        assert (s[AIR] == 1.0) == expect_air, t
 
 
 def test_goal_touched_needs_the_block_within_touch_distance(scene):

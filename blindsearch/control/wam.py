@@ -167,6 +167,23 @@ def dh_tip(q: np.ndarray, probe_length: float = 0.15, base: np.ndarray | None = 
     return T[:3, 3] + probe_length * T[:3, 2]
 
 
+def arm_points(q: np.ndarray, scene: Scene, probe_length: float = 0.15,
+               placement: Placement | None = None) -> np.ndarray:
+    """Points to draw the arm as a polyline (a viewer needs no MuJoCo), table frame.
+
+    Returns
+    -------
+    (10, 3) array
+        The base mount, the origins of DH frames 0 (shoulder) to 7 (tool plate; the tool
+        frame only rotates it) and the fingertip centre.
+    """
+    base = np.eye(4)
+    base[:3, 3] = (placement or Placement()).base_position(scene)
+    F = dh_frames(q, base)
+    tip = F[-1][:3, 3] + probe_length * F[-1][:3, 2]
+    return np.vstack([base[:3, 3], F[:8, :3, 3], tip])
+
+
 # --------------------------------------------------------------------------- MJCF
 def _quat_x(alpha: float) -> tuple[float, float, float, float]:
     return (float(np.cos(alpha / 2)), float(np.sin(alpha / 2)), 0.0, 0.0)
@@ -465,6 +482,7 @@ class WamArm:
         self._jacp = np.zeros((3, m.nv))
         self._v = np.zeros(3)
         self._raw = np.zeros(2, dtype=bool)
+        self._bad_qacc = 0
         self.reset(None, q=HOME_Q)
 
     # ----------------------------------------------------------------- state
@@ -498,7 +516,8 @@ class WamArm:
         fingertip sphere does not start inside one; unchanged when already clear."""
         p = np.array(tip_position, dtype=float)
         r = self.tip_radius
-        for b in self.scene.boxes:
+        # Two passes: leaving the goal block may land within r of the table it stands on.
+        for b in self.scene.boxes + self.scene.boxes:
             s = b.inward(p[None])[0]
             if np.all(s > -r):  # within r of the box (or inside)
                 outside = np.minimum(s, 0.0)
@@ -533,6 +552,7 @@ class WamArm:
         d.qacc_warmstart[:] = 0.0
         d.ctrl[:] = 0.0
         mujoco.mj_forward(self.model, d)
+        self._bad_qacc = int(d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
         self.controller.reset(d.site_xpos[self.site_id])
         # The nullspace posture is the placed posture (the IK's choice among the redundant
         # solutions, itself drawn towards HOME_Q): a posture the arm is not in would start a
@@ -576,6 +596,8 @@ class WamArm:
 
         m, d = self.model, self.data
         v = np.asarray(v_cmd, dtype=float)
+        if v.shape != (3,) or not np.all(np.isfinite(v)):
+            raise ValueError(f"v_cmd must be 3 finite numbers, got {v_cmd!r}")
         dt = m.opt.timestep
         tip_g, probe_g = self.tip_geom, self.probe_geom
         tg, gg = self.box_geoms
@@ -604,6 +626,10 @@ class WamArm:
                     f += self._f6[0]
             f_sum += f
             f_max = max(f_max, f)
+        # MuJoCo resets a diverged simulation silently to the model's qpos0: refuse instead.
+        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > self._bad_qacc:
+            raise RuntimeError("the WAM simulation diverged (bad qacc); lower the gains or "
+                               "raise sim_rate")
         # Sensation from the state at the end of the period (needs fresh kinematics).
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
