@@ -35,7 +35,8 @@ being integrated::
   clipped to the actuators' ``ctrlrange`` (Barrett's limits).
 
 Arrays are preallocated; linear systems use MuJoCo's factorised mass matrix (``mj_solveM``)
-and ``numpy.linalg.solve`` on the 5x5 task matrix, never an inverse.
+and a Cholesky solve (``mju_cholFactor`` / ``mju_cholSolve``) of the 5x5 task matrix, never
+an inverse.
 """
 
 from __future__ import annotations
@@ -134,6 +135,8 @@ class ImpedanceController:
         self.P = np.zeros((2, 3))
         self.MinvJT = np.zeros((5, nv))  # rows: M^-1 J^T, transposed (mj_solveM works on rows)
         self._lam_inv = np.zeros((5, 5))
+        self._Ja0 = np.zeros(5)
+        self._y = np.zeros(5)
         self._a0 = np.zeros(nv)
         self._tau0 = np.zeros(nv)
         self._e = np.zeros(3)
@@ -216,10 +219,12 @@ class ImpedanceController:
         a0 -= g.posture_damping * d.qvel
         mujoco.mj_mulM(m, d, self._tau0, a0)
         mujoco.mj_solveM(m, d, self.MinvJT, self.J)          # rows: (M^-1 J^T)^T = J M^-1
-        np.dot(self.J, self.MinvJT.T, out=self._lam_inv)     # J M^-1 J^T (5x5)
-        y = np.linalg.solve(self._lam_inv, self.J @ a0)
+        np.dot(self.J, self.MinvJT.T, out=self._lam_inv)     # J M^-1 J^T (5x5), SPD
+        np.dot(self.J, a0, out=self._Ja0)
+        mujoco.mju_cholFactor(self._lam_inv, 1e-12)          # Cholesky: solve, no inverse
+        mujoco.mju_cholSolve(self._y, self._lam_inv, self._Ja0)
         self.tau += self._tau0
-        self.tau -= y @ self.J
+        self.tau -= self._y @ self.J
 
         # 5. Bias compensation and actuator limits.
         self.tau += d.qfrc_bias
