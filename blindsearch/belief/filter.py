@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from blindsearch.belief.em import component_logpdf
 from blindsearch.belief.kernels import KERNELS, jitter_matrix
 from blindsearch.belief.models import TouchModel
 from blindsearch.belief.resampling import Resampler, get_resampler
@@ -117,7 +118,7 @@ class ParticleFilter:
     kernel : str
         Regularisation kernel: ``"epanechnikov"`` (default) or ``"gaussian"``.
     jitter_cap : float or None
-        Largest kernel scale along any axis, metres (default 0.01); None: uncapped.
+        Largest kernel scale along any axis, metres (default 0.03); None: uncapped.
     n_moves : int
         Metropolis resample-move steps after each resampling (default 2); 0 = plain
         regularisation.
@@ -136,7 +137,7 @@ class ParticleFilter:
                  init: Box | StartRegion | np.ndarray | None = None,
                  model: TouchModel | None = None, likelihood_floor: float = 1e-3,
                  resample_threshold: float = 0.5, resampler: str | Resampler = "systematic",
-                 kernel: str = "epanechnikov", jitter_cap: float | None = 0.01,
+                 kernel: str = "epanechnikov", jitter_cap: float | None = 0.03,
                  n_moves: int = 2, uniform_fraction: float = 0.01,
                  degeneracy_threshold: float = 0.1):
         if n_particles < 2:
@@ -171,6 +172,7 @@ class ParticleFilter:
         self._x = initial_particles(self.scene, self.n, self.rng, init)
         self._logw = np.full(self.n, -np.log(self.n))
         self._w: np.ndarray | None = None
+        self._clusters: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.n_steps = 0
         self.n_resample = 0
         self.n_reinit = 0
@@ -210,6 +212,56 @@ class ParticleFilter:
         w = self.weights
         d = self._x - w @ self._x
         return (d * w[:, None]).T @ d
+
+    def set_clusters(self, weights: np.ndarray | None, means: np.ndarray | None = None,
+                     covariances: np.ndarray | None = None) -> None:
+        """Use a mixture (typically the last belief GMM) to localise the regularisation.
+
+        At the next resampling each particle is assigned to its most responsible
+        component, and its jitter is scaled by the weighted covariance of the particles of
+        that component (with ``h_opt`` for that component's share of the N particles)
+        instead of the covariance of the whole cloud. After first contact the belief is a
+        thin layer spread over the whole table: the global covariance is wide in x, y and
+        thin in z, so the jitter (capped) can spread the few survivors along the table
+        without lifting them off it; with several distant modes, each is jittered at its
+        own scale rather than blurred by the spread between them. ``None`` clears it.
+        """
+        if weights is None:
+            self._clusters = None
+            return
+        self._clusters = (np.asarray(weights, dtype=float), np.asarray(means, dtype=float),
+                          np.asarray(covariances, dtype=float))
+
+    def _jitter_factors(self) -> tuple[np.ndarray, np.ndarray]:
+        """(K, 3, 3) kernel factors and (N,) cluster label of every current particle."""
+        w = self.weights
+        if self._clusters is None or len(self._clusters[0]) < 2:
+            b = jitter_matrix(self.covariance(), self.h, self.jitter_cap, self.kernel)
+            return b[None], np.zeros(self.n, dtype=np.int64)
+        pi, mu, cov = self._clusters
+        k = len(pi)
+        logp = component_logpdf(self._x, mu, cov) + np.log(np.maximum(pi, 1e-300))
+        lab = np.argmax(logp, axis=1)
+        wk = np.bincount(lab, weights=w, minlength=k)
+        w2k = np.bincount(lab, weights=w * w, minlength=k)
+        safe = np.maximum(wk, 1e-300)
+        m = np.stack([np.bincount(lab, weights=w * self._x[:, a], minlength=k)
+                      for a in range(3)], axis=1) / safe[:, None]
+        d = self._x - m[lab]
+        s = np.empty((k, 3, 3))
+        for a in range(3):
+            for b in range(a, 3):
+                s[:, a, b] = s[:, b, a] = np.bincount(lab, weights=w * d[:, a] * d[:, b],
+                                                      minlength=k) / safe
+        # Too few distinct particles for a covariance: fall back to the component's own.
+        n_eff = wk * wk / np.maximum(w2k, 1e-300)
+        thin = n_eff < 5.0
+        s[thin] = cov[thin]
+        s += 1e-10 * np.eye(3)
+        _, h_fn = KERNELS[self.kernel]
+        counts = np.maximum(np.rint(self.n * wk), 2)
+        h = np.array([h_fn(int(c), 3) for c in counts])
+        return jitter_matrix(s, h, self.jitter_cap, self.kernel), lab
 
     def _set_logw(self, logw: np.ndarray) -> None:
         self._logw = logw - _logsumexp(logw)
@@ -272,18 +324,27 @@ class ParticleFilter:
             self._resample_move(z)
 
     def _resample_move(self, z: np.ndarray) -> None:
-        cov = self.covariance()
+        factors, lab = self._jitter_factors()
         idx = self._resample(self.weights, self.rng, self.n)
         x = self._x[idx]
-        b = jitter_matrix(cov, self.h, self.jitter_cap, self.kernel)
+        if len(factors) == 1:
+            b = factors[0]
+
+            def jitter() -> np.ndarray:
+                return self._kernel_sample(self.n, 3, self.rng) @ b.T
+        else:
+            bl = factors[lab[idx]]
+
+            def jitter() -> np.ndarray:
+                return np.einsum("nij,nj->ni", bl, self._kernel_sample(self.n, 3, self.rng))
         if self.n_moves <= 0:
-            x = x + self._kernel_sample(self.n, 3, self.rng) @ b.T
+            x = x + jitter()
             self.acceptance = 1.0
         else:
             ll = self.model.loglik(x, z)
             accepted = 0
             for _ in range(self.n_moves):
-                prop = x + self._kernel_sample(self.n, 3, self.rng) @ b.T
+                prop = x + jitter()
                 llp = self.model.loglik(prop, z)
                 acc = np.log(self.rng.random(self.n)) < llp - ll
                 x[acc] = prop[acc]

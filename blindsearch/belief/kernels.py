@@ -62,22 +62,24 @@ def kernel_variance(kernel: str, dim: int = 3) -> float:
     return 1.0 / (dim + 4) if kernel == "epanechnikov" else 1.0
 
 
-def jitter_matrix(cov: np.ndarray, h: float, cap: float | None = None,
+def jitter_matrix(cov: np.ndarray, h: float | np.ndarray, cap: float | None = None,
                   kernel: str = "epanechnikov") -> np.ndarray:
     """Lower-triangular ``B`` with ``B B^T = h^2 S`` (Cholesky), optionally capped.
 
+    ``cov`` may be one (3, 3) covariance or a batch (K, 3, 3) with ``h`` scalar or (K,).
     The cap bounds the kernel's scale along every principal axis of ``h^2 S``: for the
     Epanechnikov kernel its support radius, for the Gaussian one its standard deviation.
     A belief spread over several distant hypotheses has a covariance of tens of
-    centimetres; jittering a tight mode by that would blur it (a prototype lost tight
-    modes on the bare table that way), so eigenvalues of ``h^2 S`` above ``cap^2`` are
-    clipped to ``cap^2`` before the factorisation.
+    centimetres; jittering a tight mode by that would blur it, so eigenvalues of
+    ``h^2 S`` above ``cap^2`` are clipped to ``cap^2`` before the factorisation.
     """
-    s = h * h * np.asarray(cov, dtype=float)
-    s = 0.5 * (s + s.T)
+    s = np.asarray(cov, dtype=float)
+    hh = np.asarray(h, dtype=float)
+    s = (hh[..., None, None] ** 2) * s
+    s = 0.5 * (s + np.swapaxes(s, -1, -2))
     lam, vec = np.linalg.eigh(s)
     lam = np.maximum(lam, 1e-14)
     if cap is not None:
         lam = np.minimum(lam, cap * cap)
-    s = (vec * lam) @ vec.T
-    return np.linalg.cholesky(0.5 * (s + s.T))
+    s = (vec * lam[..., None, :]) @ np.swapaxes(vec, -1, -2)
+    return np.linalg.cholesky(0.5 * (s + np.swapaxes(s, -1, -2)))

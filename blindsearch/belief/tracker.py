@@ -161,6 +161,7 @@ class BeliefTracker:
                                     init_modes=prev, n_seeds=self.n_seeds,
                                     n_em_iter=self.n_em_iter,
                                     covariance_floor=self.covariance_floor)
+        pf.set_clusters(w, mu, cov)
         lo, hi = entropy_bounds(w, mu, cov)
         sigma = float(np.sqrt(max(float(max_eigval_sym3(cov[0])), 0.0)))
         return BeliefSummary(
