@@ -7,9 +7,10 @@ The recipe of the paper (section V-B) and ``method.md`` section 5:
    ``s_air > 0.5``) vs on it, and on-table triples by the dominant horizontal direction of
    motion (+x, -x, +y, -y): 5 segments.
 2. In each segment, sweep K over a range with scikit-learn's ``GaussianMixture`` (full
-   covariances, ``n_init`` restarts each), keep the whole BIC curve and pick the K of
-   least BIC. The (segment, K) fits are independent tasks run in worker processes with
-   BLAS pinned to one thread (:func:`blindsearch.parallel.map_tasks`), heaviest first.
+   covariances), keep the whole BIC curve and pick the K of least BIC; then refit that K
+   from ``n_restarts_chosen`` independent seeds and keep the most likely. The
+   (segment, K) fits are independent tasks run in worker processes with BLAS pinned
+   to one thread (:func:`blindsearch.parallel.map_tasks`), heaviest first.
 3. **Concatenate** the chosen segment models, weights scaled by segment size, and use them
    to initialise a final EM over all triples.
 
@@ -126,6 +127,7 @@ class FitReport:
     final_n_iter: int
     final_converged: bool
     final_em_kept_init: bool
+    final_em_delta: float  # final EM's log-likelihood minus the initialisation's, per triple
     seconds: dict[str, float] = field(default_factory=dict)
     #: The concatenated initialisation (original units); not part of ``to_dict()``.
     init_gmm: GaussianMixture | None = field(default=None, repr=False, compare=False)
@@ -209,7 +211,7 @@ def fit_em(Z: np.ndarray, k: int, n_init: int, max_iter: int, tol: float, reg_co
     """One scikit-learn EM fit (``n_init`` restarts); plain results for a worker to return."""
     from sklearn.mixture import GaussianMixture as SkGMM
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with warnings.catch_warnings():
         # Non-convergence at max_iter is reported in the result, not as a warning per fit.
         warnings.simplefilter("ignore")
@@ -219,8 +221,17 @@ def fit_em(Z: np.ndarray, k: int, n_init: int, max_iter: int, tol: float, reg_co
         "k": k, "bic": float(g.bic(Z)), "log_likelihood": float(g.score(Z)),
         "converged": bool(g.converged_), "n_iter": int(g.n_iter_),
         "weights": g.weights_, "means": g.means_, "covariances": g.covariances_,
-        "seconds": time.perf_counter() - t0,
+        "seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0,
     }
+
+
+def _run(tasks: list[tuple], keys: list, workers: int | None, desc: str) -> dict:
+    """map_tasks over EM tasks, heaviest (K x n) first so the pool finishes together."""
+    from blindsearch.parallel import map_tasks
+
+    order = sorted(range(len(tasks)), key=lambda i: -tasks[i][1] * tasks[i][0].shape[0])
+    results = map_tasks(fit_em, [tasks[i] for i in order], workers=workers, desc=desc)
+    return {keys[i]: r for i, r in zip(order, results, strict=True)}
 
 
 def _k_values(k_min: int, k_max: int, k_values: Sequence[int] | None) -> list[int]:
@@ -234,9 +245,9 @@ def _k_values(k_min: int, k_max: int, k_values: Sequence[int] | None) -> list[in
 def fit_policy(triples: Any, *, u_feature: str = "H_upper",
                u_bounds: tuple[float, float] | None = None,
                segmentation: str | SegmentRule = "air+heading", k_min: int = 1,
-               k_max: int = 40, k_values: Sequence[int] | None = None, n_init: int = 2,
-               max_iter: int = 200, tol: float = 1e-3, reg_covar: float = 1e-6,
-               final_max_iter: int = 300, final_tol: float = 1e-4,
+               k_max: int = 40, k_values: Sequence[int] | None = None, n_init: int = 1,
+               n_restarts_chosen: int = 3, max_iter: int = 100, tol: float = 1e-3,
+               reg_covar: float = 1e-6, final_max_iter: int = 100, final_tol: float = 1e-3,
                min_segment_size: int = 50, seed: int = 0, workers: int | None = 1,
                scene_name: str = "", source: str | None = None,
                provenance: dict[str, Any] | None = None) -> tuple[PolicyModel, FitReport]:
@@ -257,7 +268,12 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
     k_values : sequence of int, optional
         Explicit K values instead of the range.
     n_init : int
-        EM restarts per (segment, K); the best is kept.
+        EM initialisations per fit (scikit-learn's ``n_init``; k-means starts).
+    n_restarts_chosen : int
+        Independently seeded fits at each segment's chosen K (the sweep's one included);
+        the one of highest likelihood is kept. Restarting only where it matters keeps
+        the sweep affordable: the sweep needs the shape of the BIC curve, the model needs
+        the best optimum at the chosen K.
     max_iter, tol : EM limits of the segment fits.
     reg_covar : float
         Added to covariance diagonals, in standardised units.
@@ -276,8 +292,6 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
     -------
     (PolicyModel, FitReport)
     """
-    from blindsearch.parallel import map_tasks
-
     t_start = time.perf_counter()
     X, keep, u_bounds = training_matrix(triples, u_feature, u_bounds, source)
     if callable(segmentation):
@@ -318,24 +332,44 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
                 tasks.append((Zs, k, n_init, max_iter, tol, reg_covar, _task_seed(seed, si, k)))
                 keys.append((n, k))
     # Heaviest first (EM cost grows with K x segment size) so the pool ends together.
-    order = sorted(range(len(tasks)), key=lambda i: -tasks[i][1] * tasks[i][0].shape[0])
     t0 = time.perf_counter()
-    results = map_tasks(fit_em, [tasks[i] for i in order], workers=workers, desc="BIC sweep")
-    by_key = {keys[i]: r for i, r in zip(order, results, strict=True)}
+    by_key = _run(tasks, keys, workers, "BIC sweep")
     t_sweep = time.perf_counter() - t0
+
+    chosen = {}
+    for n in swept:
+        rs = [by_key[(n, k)] for k in ks if (n, k) in by_key]
+        chosen[n] = rs[int(np.argmin([r["bic"] for r in rs]))]
+    # Extra restarts at each chosen K (each itself best of n_init): the sweep needs the
+    # shape of the BIC curve, the model needs the best optimum at the chosen K.
+    t0 = time.perf_counter()
+    extra_tasks, extra_keys = [], []
+    for si, n in enumerate(swept):
+        k = chosen[n]["k"]
+        for r in range(1, n_restarts_chosen):
+            extra_tasks.append((Z[seg_rows[n]], k, n_init, max_iter, tol, reg_covar,
+                                _task_seed(seed, si, k, r)))
+            extra_keys.append((n, r))
+    for (n, _), res in _run(extra_tasks, extra_keys, workers, "restarts").items():
+        if res["log_likelihood"] > chosen[n]["log_likelihood"]:
+            chosen[n] = res
+    t_restarts = time.perf_counter() - t0
+    cpu = sum(r["cpu_seconds"] for r in by_key.values())
 
     segments, parts = [], []
     n_used = sum(seg_rows[n].size for n in swept)
     for n in swept:
         rs = [by_key[(n, k)] for k in ks if (n, k) in by_key]
-        bic = [r["bic"] for r in rs]
-        best = int(np.argmin(bic))
+        best = chosen[n]
+        bic = [best["bic"] if r["k"] == best["k"] else r["bic"] for r in rs]
+        i_best = [r["k"] for r in rs].index(best["k"])
         segments.append(SegmentFit(
             name=n, n=int(seg_rows[n].size), k_values=[r["k"] for r in rs], bic=bic,
-            log_likelihood=[r["log_likelihood"] for r in rs], chosen_k=rs[best]["k"],
-            at_upper_bound=best == len(rs) - 1 and len(rs) > 1))
+            log_likelihood=[best["log_likelihood"] if r["k"] == best["k"] else
+                            r["log_likelihood"] for r in rs], chosen_k=best["k"],
+            at_upper_bound=i_best == len(rs) - 1 and len(rs) > 1))
         share = seg_rows[n].size / n_used
-        parts.append((rs[best]["weights"] * share, rs[best]["means"], rs[best]["covariances"]))
+        parts.append((best["weights"] * share, best["means"], best["covariances"]))
     w0 = np.concatenate([p[0] for p in parts])
     w0 /= w0.sum()
     m0 = np.concatenate([p[1] for p in parts])
@@ -359,10 +393,15 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
     init_gmm = to_original(w0, m0, c0)
     final_gmm = to_original(final.weights_, final.means_, final.covariances_)
     ll_init, ll_final = init_gmm.score(X), final_gmm.score(X)
+    em_delta = ll_final - ll_init
     kept_init = not ll_final >= ll_init
     if kept_init:
-        warnings.warn(f"final EM lowered the log-likelihood ({ll_final:.6g} < {ll_init:.6g}); "
-                      "keeping the concatenated initialisation", RuntimeWarning, stacklevel=2)
+        # EM with reg_covar maximises a slightly penalised likelihood, so from an already
+        # converged initialisation it can lose ~1e-8 nats; more would be a real problem.
+        if not em_delta > -1e-6:
+            warnings.warn(f"final EM lowered the log-likelihood by {-em_delta:.3g} nats/triple; "
+                          "keeping the concatenated initialisation", RuntimeWarning,
+                          stacklevel=2)
         final_gmm, ll_final = init_gmm, ll_init
 
     from blindsearch import __version__
@@ -371,7 +410,8 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
         "data_sha256": data_hash(X), "n_triples": int(X.shape[0]), "seed": int(seed),
         "software_version": __version__, "segmentation": seg_name,
         "k_per_segment": {s.name: s.chosen_k for s in segments},
-        "options": {"k_values": ks, "n_init": n_init, "max_iter": max_iter, "tol": tol,
+        "options": {"k_values": ks, "n_init": n_init,
+                    "n_restarts_chosen": n_restarts_chosen, "max_iter": max_iter, "tol": tol,
                     "reg_covar": reg_covar, "final_max_iter": final_max_iter,
                     "final_tol": final_tol, "min_segment_size": min_segment_size},
         **(provenance or {}),
@@ -384,7 +424,9 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
         total_k=final_gmm.n_components, log_likelihood_init=ll_init,
         log_likelihood_final=ll_final, final_n_iter=int(final.n_iter_),
         final_converged=bool(final.converged_), final_em_kept_init=kept_init,
-        seconds={"sweep": t_sweep, "final_em": t_final,
+        final_em_delta=em_delta,
+        seconds={"sweep": t_sweep, "sweep_cpu": cpu, "restarts": t_restarts,
+                 "final_em": t_final,
                  "total": time.perf_counter() - t_start},
         init_gmm=init_gmm)
     return model, report

@@ -24,7 +24,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.linalg import cho_solve, solve_triangular
 
 _LOG_2PI = float(np.log(2.0 * np.pi))
 # Queries per chunk in batched evaluation: keeps the (chunk, K (d_in + d_out)) work array
@@ -295,14 +294,12 @@ class Conditioner:
         s_oi = cov[:, o][:, :, i]
         s_oo = cov[:, o][:, :, o]
         l_ii = np.linalg.cholesky(s_ii) if len(i) < n_dims else np.array(gmm._chol)
-        l_inv = np.empty_like(l_ii)
-        a = np.empty((k, do, di))
-        eye = np.eye(di)
-        for c in range(k):
-            l_inv[c] = solve_triangular(l_ii[c], eye, lower=True)
-            if do:
-                # A^T = Sigma_ii^-1 Sigma_io, by two triangular solves (no explicit inverse).
-                a[c] = cho_solve((l_ii[c], True), s_oi[c].T).T
+        # Batched LAPACK solves (one call each for all K): the per-component scipy loop
+        # this replaces cost ~0.2 ms per call in overhead alone.
+        l_inv = np.linalg.solve(l_ii, np.broadcast_to(np.eye(di), l_ii.shape))
+        # A^T = Sigma_ii^-1 Sigma_io (a solve, no explicit inverse).
+        a = (np.linalg.solve(s_ii, s_oi.transpose(0, 2, 1)).transpose(0, 2, 1) if do
+             else np.empty((k, 0, di)))
         self.center = mu[:, i].mean(axis=0)
         mu_in = mu[:, i] - self.center
         # z_k = L_k^-1 (x - c) - L_k^-1 (mu_k - c); m_k = A_k (x - c) + mu_out_k - A_k (mu_k - c)
