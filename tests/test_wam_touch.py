@@ -22,62 +22,66 @@ def arm(scene) -> WamArm:
 
 
 # --------------------------------------------------------------------------- the sensor alone
-def test_features_match_scene_sensation_where_the_fingertip_touches(scene):
-    """Resting on a face, the sensor's (corner, edge, surface) is the scene's own model."""
+def test_sensation_is_the_scenes_at_the_tip_unless_in_physical_contact(scene):
+    """Out of physical contact the sensor's multinomial is Scene.sensation at the tip centre
+    (what the filter's particles feel); in contact its contact weight is 1."""
     sensor = TouchSensor(scene, tip_radius=0.005)
     rng = np.random.default_rng(3)
     t = scene.table
-    top = scene.table_top
-    # Points on the top (tip centre one radius above), near edges/corners included.
-    xy = rng.uniform(t.lo[:2] - 0.004, t.hi[:2] + 0.004, size=(400, 2))
-    pts = np.column_stack([xy, np.full(len(xy), top + 0.005)])
-    # Points on the +y side face below the top.
-    side = np.column_stack([rng.uniform(t.lo[0], t.hi[0], 100), np.full(100, t.hi[1] + 0.005),
-                            rng.uniform(t.lo[2], top, 100)])
-    pts = np.vstack([pts, side])
-    pts = pts[scene.goal.signed_distance(pts) > 0.02]  # the table's features only
+    # Anywhere around the table and block, within 2 cm of the table's faces, and on it.
+    pts = rng.uniform(t.lo - 0.02, t.hi + 0.02, size=(3000, 3))
+    pts = pts[scene.signed_distance(pts) >= 0.0]
+    on_top = np.column_stack([rng.uniform(t.lo[0] - 0.004, t.hi[0] + 0.004, 300),
+                              rng.uniform(t.lo[1] - 0.004, t.hi[1] + 0.004, 300),
+                              np.full(300, scene.table_top + 0.005)])
+    on_top = on_top[scene.signed_distance(on_top) >= 0.0]
+    pts = np.vstack([pts, on_top])
     ref = scene.sensation(pts)
     for p, r in zip(pts, ref, strict=True):
         sensor.reset()
         got, goal = sensor.update(p, np.zeros(2, dtype=bool), 0.0)
+        np.testing.assert_allclose(got, r, atol=1e-12)
+        assert goal == bool(scene.goal_touched(p[None])[0])
+    # In physical contact (raw contact with the table): no air, same features.
+    for p, r in zip(on_top, scene.sensation(on_top), strict=True):
+        sensor.reset()
+        got, _ = sensor.update(p, np.array([True, False]), 0.0)
         assert got[AIR] == 0.0
         np.testing.assert_allclose(got[:3], r[:3] / r[:3].sum(), atol=1e-9)
-        assert got.sum() == pytest.approx(1.0)
-        assert not goal
 
 
 def test_debounce_holds_through_chatter_and_releases_after_lift_off(scene):
-    sensor = TouchSensor(scene, tip_radius=0.005, touch_distance=0.002, hold_time=0.03)
+    sensor = TouchSensor(scene, tip_radius=0.005, hold_time=0.03)
     top = scene.table_top
     on = np.array([0.0, 0.0, top + 0.005])
     none = np.zeros(2, dtype=bool)
-    # Sliding chatter: raw contact in every other 10 ms period while the tip hops 20 um;
-    # and, between raw contacts, hops 3 mm up (beyond the proximity band): still touching.
+    # Sliding chatter: raw contact in every other 10 ms period; in between, the tip hops
+    # 8 mm up, where the scene's proximity band alone would say air: still touching.
+    assert scene.sensation((on + [0, 0, 0.008])[None])[0, AIR] > 0.9
     for k in range(40):
         t = 0.01 * (k + 1)
         touching = k % 2 == 0
-        s, _ = sensor.update(on + [0, 0, 0.0 if touching else 0.003],
+        s, _ = sensor.update(on + [0, 0, 0.0 if touching else 0.008],
                              np.array([touching, False]), t)
         assert s[SURFACE] == pytest.approx(1.0), k
+    # Lifted 2 cm: held for hold_time after the last raw contact, then the scene's air.
     last_raw = 0.39  # k = 38
-    # Hovering 1.5 mm up with no raw contact for long: still touching (proximity).
-    s, _ = sensor.update(on + [0, 0, 0.0015], none, 0.9)
-    assert s[AIR] == 0.0
-    sensor.reset()
-    sensor.update(on, np.array([True, False]), last_raw)
-    # Lifted 5 mm: held for hold_time after the last raw contact, air after that.
+    up = on + [0, 0, 0.02]
     for t in last_raw + 0.01 * np.arange(1, 7):
-        s, _ = sensor.update(on + [0, 0, 0.005], none, t)
-        expect_air = t - last_raw > 0.03 + 1e-9
-        assert (s[AIR] == 1.0) == expect_air, t
+        s, _ = sensor.update(up, none, t)
+        if t - last_raw > 0.03 + 1e-9:
+            np.testing.assert_allclose(s, scene.sensation(up[None])[0], atol=1e-12)
+            assert s[AIR] > 0.999
+        else:
+            assert s[AIR] == 0.0, t
 
 
-def test_goal_touched_needs_the_block_within_touch_distance(scene):
-    sensor = TouchSensor(scene, tip_radius=0.005, touch_distance=0.002)
+def test_goal_touched_within_the_scenes_contact_distance_or_by_contact(scene):
+    sensor = TouchSensor(scene, tip_radius=0.005)
     g = scene.goal
     y, z = g.center[1], g.center[2]
-    near = np.array([g.lo[0] - 0.005 - 0.0015, y, z])   # 1.5 mm gap
-    far = np.array([g.lo[0] - 0.005 - 0.004, y, z])     # 4 mm gap
+    near = np.array([g.lo[0] - scene.contact_distance + 0.001, y, z])
+    far = np.array([g.lo[0] - scene.contact_distance - 0.002, y, z])
     assert sensor.update(near, np.zeros(2, bool), 0.0)[1]
     sensor.reset()
     assert not sensor.update(far, np.zeros(2, bool), 0.0)[1]
@@ -166,12 +170,13 @@ def test_touching_the_block_is_goal_touched_there_and_nowhere_else(arm, scene):
     _land(arm, scene, (0.09, g.center[1]))
     log = []
     _until(arm, [0.05, 0.0, -0.02], lambda i: log.append(i) or i.goal_touched, 200)
+    cd = scene.contact_distance
     for i in log[:-1]:
         assert not i.goal_touched
-        assert g.lo[0] - i.tip[0] - arm.tip_radius > 0.0015  # more than 1.5 mm away
-    gap = g.lo[0] - log[-1].tip[0] - arm.tip_radius
-    assert gap < 0.0025
-    assert log[-1].sensation[AIR] == 0.0
+        assert g.signed_distance(i.tip[None])[0] > cd
+    # Touched on arrival within the scene's contact distance (one period = 0.5 mm of travel).
+    assert g.signed_distance(log[-1].tip[None])[0] <= cd
+    assert g.signed_distance(log[-1].tip[None])[0] > cd - 0.001
 
 
 def test_odometry_is_the_tip_displacement(arm, scene):

@@ -434,8 +434,9 @@ class WamArm:
         Controller gains and limits (contact force limit, tilt limit).
     placement : Placement, optional
         Base position relative to the table (wam7.md's recommended default).
-    touch_distance, hold_time : float
-        Touch debouncing (see :class:`~blindsearch.control.touch.TouchSensor`).
+    hold_time : float
+        How long (s) a raw fingertip contact holds "in contact" (see
+        :class:`~blindsearch.control.touch.TouchSensor`).
     friction : float
         Sliding friction coefficient of the fingertip on the table and block.
     """
@@ -443,7 +444,7 @@ class WamArm:
     def __init__(self, scene: Scene, control_rate: float = 100.0, sim_rate: float = 1000.0,
                  probe_length: float = 0.15, *, tip_radius: float = 0.005,
                  gains=None, placement: Placement | None = None,
-                 touch_distance: float = 0.002, hold_time: float = 0.03,
+                 hold_time: float = 0.03,
                  friction: float = 0.3):
         import mujoco
 
@@ -475,8 +476,7 @@ class WamArm:
         self.gains = gains or ImpedanceGains()
         self.controller = ImpedanceController(m, self.data, self.site_id, HOME_Q, self.gains,
                                               workspace=(ws.lo, ws.hi))
-        self.touch = TouchSensor(scene, tip_radius=tip_radius, touch_distance=touch_distance,
-                                 hold_time=hold_time)
+        self.touch = TouchSensor(scene, tip_radius=tip_radius, hold_time=hold_time)
         self.odometer = Odometer()
         self._f6 = np.zeros(6)
         self._jacp = np.zeros((3, m.nv))
