@@ -121,3 +121,18 @@ def test_every_start_region_of_the_default_scene_can_be_a_start(arm, scene):
             res = arm.reset(target)
             np.testing.assert_allclose(arm.tip_position(), target, atol=1e-4)
             assert res.tilt_deg <= arm.gains.max_tilt_deg
+
+
+def test_no_windup_when_commanded_beyond_reach(arm):
+    """Pushed towards the base, where the elbow folds to its limit, the tip stops; the
+    leashed reference stays with it, so reversing moves the tip at once."""
+    arm.reset([-0.2, 0.0, 0.1])
+    for _ in range(400):
+        info = arm.command([-0.05, 0.0, 0.0])
+    stuck = info.tip.copy()
+    assert stuck[0] > -0.2 - 0.05 * 4 + 0.02  # it did not get where a free point would
+    # (The leash holds against the tip of the last controlled step, 1 ms before `stuck`.)
+    assert np.all(np.abs(arm.controller.x_ref - stuck) <= arm.gains.leash + 1e-4)
+    for _ in range(100):
+        info = arm.command([0.05, 0.0, 0.0])
+    assert info.tip[0] - stuck[0] == pytest.approx(0.05, abs=0.005)
