@@ -46,6 +46,7 @@ Modelling choices (not in Barrett's table; documented in docs/wam.md)
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -392,7 +393,9 @@ class StepInfo:
         (corner, edge, surface, air) felt at the end of the period.
     goal_touched : bool
     contact_force : float
-        Mean normal force (N) of the fingertip and probe on the table/goal over the period.
+        Magnitude (N) of the net contact force of the table and block on the fingertip and
+        probe (normal and friction; what a force sensor at the tool plate would read),
+        averaged over the period's simulation steps.
     odometry : (3,) array
         Tip displacement over the period measured as the integral of J(q) qdot (m).
     q : (7,) array
@@ -400,7 +403,7 @@ class StepInfo:
     tip : (3,) array
         Fingertip centre at the end of the period (table frame).
     contact_force_max : float
-        Largest normal force (N) at any simulation step of the period.
+        Its largest value (N) at any simulation step of the period.
     tilt : float
         Probe tilt from vertical (rad) at the end of the period.
     """
@@ -479,6 +482,7 @@ class WamArm:
         self.touch = TouchSensor(scene, tip_radius=tip_radius, hold_time=hold_time)
         self.odometer = Odometer()
         self._f6 = np.zeros(6)
+        self._fw = np.zeros(3)
         self._jacp = np.zeros((3, m.nv))
         self._v = np.zeros(3)
         self._raw = np.zeros(2, dtype=bool)
@@ -611,6 +615,10 @@ class WamArm:
             mujoco.mj_step2(m, d)
             f = 0.0
             if d.ncon:
+                # Net force of the table/block on the probe (what a force sensor at the
+                # tool plate would read), summed over contacts in world coordinates.
+                fw = self._fw
+                fw[:] = 0.0
                 g1s, g2s = d.contact.geom1, d.contact.geom2
                 for i in range(d.ncon):
                     g1, g2 = g1s[i], g2s[i]
@@ -623,7 +631,11 @@ class WamArm:
                     elif not (g1 == probe_g or g2 == probe_g):
                         continue
                     mujoco.mj_contactForce(m, d, i, self._f6)
-                    f += self._f6[0]
+                    # Contact frame rows: normal (geom1 -> geom2), two tangents. The force
+                    # acts on geom2; flip it when the arm's geom is geom1.
+                    sign = 1.0 if (g2 == tip_g or g2 == probe_g) else -1.0
+                    fw += sign * (self._f6[:3] @ d.contact.frame[i].reshape(3, 3))
+                f = math.sqrt(fw[0] * fw[0] + fw[1] * fw[1] + fw[2] * fw[2])
             f_sum += f
             f_max = max(f_max, f)
         # MuJoCo resets a diverged simulation silently to the model's qpos0: refuse instead.
