@@ -87,6 +87,7 @@ def weighted_em(x: np.ndarray, sample_weights: np.ndarray, weights: np.ndarray,
     mu = np.asarray(means, dtype=float) - center
     cov = np.asarray(covariances, dtype=float).copy()
     feats = _monomials(xc)
+    outer = xc[:, _IU[0]] * xc[:, _IU[1]]  # (N, 6) second-moment monomials
     eye = np.eye(3)
     prev = -np.inf
     ll = -np.inf
@@ -98,7 +99,10 @@ def weighted_em(x: np.ndarray, sample_weights: np.ndarray, weights: np.ndarray,
         nk = r.sum(axis=0) + 10.0 * np.finfo(float).eps
         mu = (r.T @ xc) / nk[:, None]
         # Second moments minus mean outer products (centred data keeps this accurate).
-        cov = np.einsum("nk,na,nb->kab", r, xc, xc, optimize=True) / nk[:, None, None]
+        m6 = (r.T @ outer) / nk[:, None]
+        cov = np.empty((len(nk), 3, 3))
+        cov[:, _IU[0], _IU[1]] = m6
+        cov[:, _IU[1], _IU[0]] = m6
         cov -= mu[:, :, None] * mu[:, None, :]
         cov = 0.5 * (cov + np.swapaxes(cov, 1, 2)) + reg_covar * eye
         pi = nk / nk.sum()

@@ -14,6 +14,7 @@ Gaussian mixture whose components sit on the modes of the particle density. Choi
   proportion to the kernel density at each mode, runs ``n_em_iter`` iterations, and adds
   ``covariance_floor^2`` to every covariance's diagonal (a component cannot be tighter
   than the filter can resolve; it also bounds U below);
+* at most ``max_modes`` modes (the densest) are kept;
 * components lighter than ``min_weight`` are dropped; the result is sorted heaviest
   first, so ``means[0]`` is x̂.
 """
@@ -47,7 +48,7 @@ def fit_belief_gmm(particles: np.ndarray, weights: np.ndarray,
                    init_modes: np.ndarray | None = None, n_seeds: int = 32,
                    n_em_iter: int = 3, covariance_floor: float = DEFAULT_COVARIANCE_FLOOR,
                    far_factor: float = 3.0, far_weight: float = 0.02,
-                   min_weight: float = 1e-3, max_iter: int = 10,
+                   min_weight: float = 1e-3, max_iter: int = 6, max_modes: int = 40,
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fit the belief GMM to weighted particles.
 
@@ -73,6 +74,10 @@ def fit_belief_gmm(particles: np.ndarray, weights: np.ndarray,
         Components lighter than this are dropped.
     max_iter : int
         Mean-shift iteration cap.
+    max_modes : int
+        At most this many modes (the densest) start the EM (default 40). While the
+        belief is still spread through the air its kernel density has a bump every few
+        centimetres, all of them noise; keeping them all costs time and buys nothing.
 
     Returns
     -------
@@ -100,6 +105,9 @@ def fit_belief_gmm(particles: np.ndarray, weights: np.ndarray,
         dens = np.concatenate([dens, d2_])
         sel = merge_points(modes, dens, 0.5 * bandwidth)
         modes, dens = modes[sel], dens[sel]
+    if len(modes) > max_modes:  # modes come densest first from each pass
+        top = np.argsort(-dens, kind="stable")[:max_modes]
+        modes, dens = modes[top], dens[top]
     k = len(modes)
     pi0 = dens / dens.sum()
     cov0 = np.broadcast_to(bandwidth ** 2 * np.eye(3), (k, 3, 3)).copy()

@@ -1,0 +1,103 @@
+"""Scripted touch-search demonstrations: known ground truth for tests and benchmarks.
+
+A scripted searcher starts in a start region, goes down to the table's height, slides
+straight to an edge, follows it to a corner (pausing there), follows the next edge, and
+heads for the goal; the episode ends when the goal is touched or the script runs out.
+These are not models of people (``blindsearch.synth`` makes those); they are trajectories
+whose contacts are known, which is what checking a belief reconstruction needs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from blindsearch.scene import Scene
+
+
+def _segment(a: np.ndarray, b: np.ndarray, step: float) -> np.ndarray:
+    n = max(int(np.ceil(np.linalg.norm(b - a) / step)), 1)
+    f = (np.arange(1, n + 1) / n)[:, None]
+    return a + f * (b - a)
+
+
+def scripted_path(scene: Scene, start: np.ndarray, rng: np.random.Generator, *,
+                  step: float = 0.002, clearance: float = 0.004, inset: float = 0.002,
+                  pause_steps: int = 10) -> np.ndarray:
+    """(n, 3) positions: down, to an edge, along it to a corner, along the next edge, to
+    the goal. ``step`` is the distance per frame (m), ``clearance`` the hand's height above
+    the top surface (in contact), ``inset`` how far inside the rim an edge is followed."""
+    t = scene.table
+    z = scene.table_top + clearance
+    sx = float(rng.choice([-1.0, 1.0]))
+    sy = float(rng.choice([-1.0, 1.0]))
+    ex = sx * (t.half[0] - inset) + t.center[0]
+    ey = sy * (t.half[1] - inset) + t.center[1]
+    p0 = np.asarray(start, dtype=float)
+    # Keep the approach on the table: clamp the start's footprint inside it.
+    foot = np.clip(p0[:2], t.lo[:2] + 0.02, t.hi[:2] - 0.02)
+    pts = [p0[None]]
+    above = np.array([foot[0], foot[1], p0[2]])
+    pts.append(_segment(p0, above, step))
+    down = np.array([foot[0], foot[1], z])
+    pts.append(_segment(above, down, step))
+    if rng.random() < 0.5:  # reach the x-edge first, then run along y to the corner
+        edge = np.array([ex, foot[1], z])
+    else:
+        edge = np.array([foot[0], ey, z])
+    pts.append(_segment(down, edge, step))
+    corner = np.array([ex, ey, z])
+    pts.append(_segment(edge, corner, step))
+    pts.append(np.repeat(corner[None], pause_steps, axis=0))
+    along = corner.copy()
+    if edge[0] == ex:  # came along the x-edge (varying y): now follow the y-edge
+        along[0] = corner[0] - sx * rng.uniform(0.05, 0.2)
+    else:
+        along[1] = corner[1] - sy * rng.uniform(0.05, 0.2)
+    pts.append(_segment(corner, along, step))
+    goal = scene.goal_center.copy()
+    goal[2] = z
+    pts.append(_segment(along, goal, step))
+    path = np.concatenate(pts)
+    hit = np.flatnonzero(scene.goal_touched(path))
+    if len(hit):
+        path = path[:hit[0] + 1]
+    return path
+
+
+def scripted_episode(scene: Scene, rng: np.random.Generator, *, fps: float = 100.0,
+                     speed: float = 0.2, region: str | None = None,
+                     noise: float = 0.0) -> tuple[pd.DataFrame, dict]:
+    """One scripted episode: frames (t, x, y, z, valid) and its meta (start_region)."""
+    regions = scene.start_regions if region is None else (scene.start_region(region),)
+    r = regions[int(rng.integers(len(regions)))]
+    start = r.sample(1, rng)[0]
+    path = scripted_path(scene, start, rng, step=speed / fps)
+    if noise > 0:
+        path = path + rng.normal(0.0, noise, size=path.shape)
+    n = len(path)
+    df = pd.DataFrame({"t": np.arange(n) / fps, "x": path[:, 0], "y": path[:, 1],
+                       "z": path[:, 2], "valid": np.ones(n, dtype=bool)})
+    return df, {"start_region": r.name, "subject": "scripted"}
+
+
+def scripted_dataset(path: str | Path, n_episodes: int, seed: int = 0, *,
+                     scene: Scene | None = None, fps: float = 100.0,
+                     speed: tuple[float, float] = (0.1, 0.25), noise: float = 0.0,
+                     region: str | None = None) -> Path:
+    """Write a dataset of ``n_episodes`` scripted episodes (speeds uniform in ``speed``)."""
+    from blindsearch.ingest.dataset import EpisodeRecord, write_dataset
+
+    scene = scene or Scene.default()
+    rng = np.random.default_rng(seed)
+    eps = []
+    for i in range(n_episodes):
+        df, meta = scripted_episode(scene, rng, fps=fps, speed=float(rng.uniform(*speed)),
+                                    region=region, noise=noise)
+        meta["trial"] = i
+        eps.append(EpisodeRecord(df, meta))
+    return write_dataset(path, eps, fps=fps, scene=scene,
+                         extra_info={"generator": "blindsearch.belief.scripted",
+                                     "seed": seed})
