@@ -21,7 +21,7 @@ and the base mount is ``top_height`` (0.03 m) below the table top.
 Each body of link i has pos/quat equal to the fixed part of the previous DH transform,
 ``pos = (a, 0, d)`` and ``quat = Rot_x(alpha)``, and its hinge about the body z axis, so
 ``T_0i = T_base Tz(0.346) prod_j Rz(q_j) Tz(d_j) Tx(a_j) Rx(alpha_j)`` is reproduced exactly
-(:func:`dh_forward`; tested to 1e-9 m). Link i's inertial parameters are given in DH frame i,
+(:func:`dh_frames`; tested to 1e-9 m). Link i's inertial parameters are given in DH frame i,
 which sits at ``p = (a_i, 0, d_i)``, ``R = Rot_x(alpha_i)`` in body i: they are mapped as
 ``c = p + R com`` and ``I = R I R^T`` (``fullinertia``).
 
@@ -37,11 +37,11 @@ Modelling choices (not in Barrett's table; documented in docs/wam.md)
 * Contact: fingertip/probe against table/goal with friction ``friction`` (0.3, aluminium on
   wood or laminate), elliptic friction cones and a soft, over-damped contact (solref
   0.05 s, damping ratio 2). Sliding with friction makes the fingertip hop (the contact
-  flickers at ~100 Hz, wam7.md; it does not depend on the controller's gains or on the
-  simulation rate, only on friction and contact softness). With MuJoCo's stiffer default
-  contact the tip was out of contact in 47 % of the steps at 5 cm/s and the 10 ms mean
-  normal force peaked at 2.5x its mean; with this one 12 % and 1.3x (docs/wam.md). The
-  touch sensor debounces what remains.
+  flickers at ~100 Hz, wam7.md): a property of MuJoCo's soft frictional contact (a free
+  point mass pressed the same way hops too), independent of the controller's gains and of
+  the simulation rate. With MuJoCo's default contact the tip was out of contact in 47 % of
+  the steps at 5 cm/s; with this one 12 %, and the 10 ms mean force stays within 1.3x its
+  mean (docs/wam.md). The touch sensor debounces what remains.
 """
 
 from __future__ import annotations
@@ -221,16 +221,14 @@ def build_mjcf(scene: Scene, *, probe_length: float = 0.15, tip_radius: float = 
         I_b = R @ I_dh @ R.T
         full = (I_b[0, 0], I_b[1, 1], I_b[2, 2], I_b[0, 1], I_b[0, 2], I_b[1, 2])
         lo, hi = JOINT_RANGES[i]
-        # Visual capsule from the joint to the next frame's origin (or a stub).
-        seg = p if np.linalg.norm(p) > 1e-9 else np.array([0.0, 0.0, 0.0])
+        # Visual capsule from the joint to the next DH frame's origin (a ball if they meet).
         rad = (0.06, 0.06, 0.045, 0.04, 0.035, 0.03, 0.025)[i]
-        if np.linalg.norm(seg) > 1e-9:
-            vis = (f'<geom type="capsule" fromto="0 0 0 {_f(seg)}" size="{rad}" '
+        if np.linalg.norm(p) > 1e-9:
+            vis = (f'<geom type="capsule" fromto="0 0 0 {_f(p)}" size="{rad}" '
                    f'contype="0" conaffinity="0" group="1" rgba="{link_rgba}"/>')
         else:
             vis = (f'<geom type="sphere" size="{rad}" contype="0" conaffinity="0" group="1" '
                    f'rgba="{link_rgba}"/>')
-        # Elbow offsets (a = +-0.045): draw the d part too so the arm looks connected.
         parts.append(
             f'<body name="link{i + 1}" pos="{_f(pos)}" quat="{_f(quat)}">'
             f'<joint name="j{i + 1}" type="hinge" axis="0 0 1" range="{_f((lo, hi))}" '
@@ -239,12 +237,10 @@ def build_mjcf(scene: Scene, *, probe_length: float = 0.15, tip_radius: float = 
             f'<inertial pos="{_f(com)}" mass="{float(LINK_MASSES[i])!r}" fullinertia="{_f(full)}"/>'
             f'{vis}'
         )
-    # Tool plate frame = DH frame 7 then Rx(+pi/2): net pos (0,0,d7), identity rotation for
-    # alpha7 = -pi/2, TOOL_ALPHA = +pi/2.  Written generally from the two rotations.
-    R_tool = _rot_x(DH_ALPHA[6]) @ _rot_x(TOOL_ALPHA)
+    # Tool plate frame = DH frame 7 then Rx(+pi/2): both rotate about x, so the net quat is
+    # Rot_x(alpha7 + pi/2) = identity; pos (a7, 0, d7).
     tool_pos = np.array([DH_A[6], 0.0, DH_D[6]])
     tool_quat = _quat_x(DH_ALPHA[6] + TOOL_ALPHA)
-    assert np.allclose(R_tool, _rot_x(DH_ALPHA[6] + TOOL_ALPHA))
     L = float(probe_length)
     r = float(tip_radius)
     probe = (
@@ -484,7 +480,6 @@ class WamArm:
         self._f6 = np.zeros(6)
         self._fw = np.zeros(3)
         self._jacp = np.zeros((3, m.nv))
-        self._v = np.zeros(3)
         self._raw = np.zeros(2, dtype=bool)
         self._bad_qacc = 0
         self.reset(None, q=HOME_Q)
@@ -570,25 +565,32 @@ class WamArm:
         """Put the fingertip at ``tip_position`` (numerical IK), at rest, time 0.
 
         ``q`` seeds the IK; with ``tip_position=None`` the arm is placed at ``q`` itself.
-        Raises ValueError when the point is out of reach within the tilt limit.
+        Raises :class:`~blindsearch.errors.BadInput` (a ValueError) when the point is out of
+        reach within the tilt limit; the arm is then left as it was.
         """
-        self.data.time = 0.0
         if tip_position is None:
             qq = np.array(HOME_Q if q is None else q, dtype=float)
             self._place(qq)
-            return IKResult(qq, 0.0, self.tilt(), 0)
-        return self.teleport(tip_position, q0=q)
+            res = IKResult(qq, 0.0, self.tilt(), 0)
+        else:
+            res = self.teleport(tip_position, q0=q)
+        self.data.time = 0.0
+        return res
 
     def teleport(self, tip_position: np.ndarray, q0: np.ndarray | None = None) -> IKResult:
         """Move the true arm instantly so the fingertip is at ``tip_position`` (at rest); the
-        fault injection of the closed loop. Time goes on; past contacts are forgotten."""
+        fault injection of the closed loop. Time goes on; past contacts are forgotten.
+        A target closer than the fingertip radius to a solid is first moved out of it
+        (:meth:`clear_of_solids`). Raises BadInput (a ValueError) when out of reach."""
+        from blindsearch.errors import BadInput
+
         target = self.clear_of_solids(tip_position)
         res = self.solve_ik(target, q0)
         if res.error > 1e-4:
-            raise ValueError(f"tip position {np.round(target, 4).tolist()} is out of the "
+            raise BadInput(f"tip position {np.round(target, 4).tolist()} is out of the "
                              f"arm's reach (IK residual {res.error * 1000:.1f} mm)")
         if res.tilt > np.radians(self.gains.max_tilt_deg) + 1e-9:
-            raise ValueError(f"tip position {np.round(target, 4).tolist()} needs a probe tilt "
+            raise BadInput(f"tip position {np.round(target, 4).tolist()} needs a probe tilt "
                              f"of {res.tilt_deg:.1f} deg (limit {self.gains.max_tilt_deg})")
         self._place(res.q)
         return res
