@@ -163,6 +163,11 @@ def test_reaching_a_corner_feels_corner_there(arm, scene):
             assert np.linalg.norm(i.tip[:2] - corner[:2]) < 0.012
         if d > scene.feature_radius + 0.003:
             assert lab == SURFACE, (i.tip, i.sensation)
+    # On past the corner: off the table, air beyond it.
+    for _ in range(60):
+        info = arm.command(v)
+    assert np.all(info.tip[:2] > corner[:2] + scene.contact_distance)
+    assert info.sensation[AIR] > 0.999
 
 
 def test_touching_the_block_is_goal_touched_there_and_nowhere_else(arm, scene):
