@@ -36,7 +36,7 @@ def _figure() -> tuple[Any, Any, Any]:
 
     fig = plt.figure(figsize=FIGSIZE, dpi=DPI)
     ax3 = fig.add_axes((0.0, 0.0, 0.58, 1.0), projection="3d")
-    ax2 = fig.add_axes((0.66, 0.14, 0.32, 0.76))
+    ax2 = fig.add_axes((0.64, 0.14, 0.28, 0.76))
     return fig, ax3, ax2
 
 
@@ -187,7 +187,9 @@ def render_rollout(data: Any, out: str | Path, frame: int | None = None) -> Path
     T, B = data.tip, data.x_hat
     ax.plot(T[:, 0], T[:, 1], T[:, 2], color="k", lw=0.9)
     okb = np.all(np.isfinite(B), axis=1)
-    ax.plot(B[okb, 0], B[okb, 1], B[okb, 2], color=_rgb(BELIEF_RGB), lw=0.8)
+    # x̂ as points: it jumps between belief modes (a line would draw untravelled paths).
+    ax.scatter(B[okb, 0], B[okb, 1], B[okb, 2], color=_rgb(BELIEF_RGB, 0.25), s=1,
+               depthshade=False)
     ax.scatter(*T[k], color="white", edgecolor="k", s=40, depthshade=False)
     if okb[k]:
         ax.scatter(*B[k], color=_rgb(BELIEF_RGB), s=40, depthshade=False)
@@ -195,10 +197,16 @@ def render_rollout(data: Any, out: str | Path, frame: int | None = None) -> Path
         from blindsearch.viz.arm import ArmKinematics
 
         pos, _, tip = ArmKinematics(data.scene, data.probe_length).poses(data.q[k])
-        chain = np.vstack([pos[0], tip])
-        ax.plot(chain[:, 0], chain[:, 1], chain[:, 2], color=(0.45, 0.45, 0.5), lw=3.0)
-        ax.set_zlim(data.scene.table.lo[2] - 0.05, max(1.2, chain[:, 2].max() + 0.05))
-        ax.set_box_aspect(None)
+        chain = np.vstack([pos[0], tip])  # body origins base..probe, then the fingertip
+        ax.plot(chain[:, 0], chain[:, 1], chain[:, 2], color=(0.45, 0.45, 0.5), lw=3.0,
+                marker="o", ms=2.5)
+        # Equal scales on all axes, so the arm is not squashed.
+        lo = np.minimum(chain.min(axis=0), [ax.get_xlim()[0], ax.get_ylim()[0], ax.get_zlim()[0]])
+        hi = np.maximum(chain.max(axis=0), [ax.get_xlim()[1], ax.get_ylim()[1], ax.get_zlim()[1]])
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_zlim(lo[2], hi[2])
+        ax.set_box_aspect(tuple(hi - lo))
     p = data.particles
     if p is not None and len(p):
         i = int(np.clip(np.searchsorted(p.frames, k, "right") - 1, 0, len(p) - 1))

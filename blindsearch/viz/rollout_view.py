@@ -8,7 +8,7 @@ time-varying ones on the ``frame`` (control step) and ``time`` (seconds) timelin
 ``world/scene/*``              the map (static)
 ``world/runs``                 every run's tip path (static; green reached, red not)
 ``world/trajectory``           this run's true tip path (static, white)
-``world/belief_path``          this run's believed path x̂ (static, blue)
+``world/belief_path``          this run's believed positions x̂ (static, blue points)
 ``world/tip``                  the true fingertip, the paper's white ball
 ``world/belief/x_hat``         the believed position, the blue ball
 ``world/belief/error``         segment x̂ -> tip
@@ -269,9 +269,11 @@ def log_rollout(rec: Any, data: RolloutData) -> None:
     rec.log("world/trajectory", rr.LineStrips3D([data.tip[np.all(np.isfinite(data.tip), 1)]],
                                                 radii=0.0012, colors=[TRUE_RGB]), static=True)
     okb = np.all(np.isfinite(data.x_hat), axis=1)
-    if okb.sum() >= 2:
-        rec.log("world/belief_path", rr.LineStrips3D([data.x_hat[okb]], radii=0.0012,
-                                                     colors=[BELIEF_RGB]), static=True)
+    if okb.any():
+        # Points, not a line: x̂ jumps between belief modes, and a line across the jumps
+        # would draw paths nobody travelled.
+        rec.log("world/belief_path", rr.Points3D(data.x_hat[okb], radii=0.0015,
+                                                 colors=[(*BELIEF_RGB, 110)]), static=True)
     log_points_track(rec, "world/tip", fr, t, data.tip, TRUE_RGB, 0.008)
     if okb.any():
         log_points_track(rec, "world/belief/x_hat", fr, t, data.x_hat, BELIEF_RGB, 0.008)
