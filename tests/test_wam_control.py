@@ -55,20 +55,21 @@ def test_contact_force_stays_below_the_limit_while_sliding(arm, scene):
     arm.reset([-0.15, -0.25, scene.table_top + 0.02])
     for _ in range(60):
         arm.command([0.0, 0.0, -0.05])
-    forces, heights = [], []
+    forces, peaks, heights = [], [], []
     # An L-shaped slide with a downward push: 5 cm/s along +y, then along +x.
     for v in ([0.0, 0.05, -0.02], [0.05, 0.0, -0.02]):
         x0 = arm.tip_position()
         for _ in range(300):
             info = arm.command(v)
             forces.append(info.contact_force)
+            peaks.append(info.contact_force_max)  # the largest 1 ms value of the period
             heights.append(info.tip[2])
             assert info.sensation[SURFACE] > 0.99
         travelled = arm.tip_position() - x0
         # It slides at the commanded speed (the leash does not stall it against friction).
         assert np.dot(travelled, np.asarray(v[:2] + [0])) / 0.05 == pytest.approx(0.15, rel=0.05)
     forces = np.asarray(forces)
-    assert forces.max() < g.contact_force_limit
+    assert max(peaks) < g.contact_force_limit
     assert np.median(forces) > 0.5 * g.stiffness * g.leash  # it does press: in contact
     # Staying on the surface: the fingertip's centre one radius above the top (+-1 mm).
     assert np.all(np.abs(np.asarray(heights) - scene.table_top - arm.tip_radius) < 1e-3)
