@@ -145,3 +145,51 @@ def test_cli_view_dataset_writes_rrd_png_and_config(dataset, tmp_path, capsys):
     assert main(["view", str(dataset), "--episode", "9", "--rrd", str(tmp_path / "b.rrd")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "out of range" in err[0]
+
+
+def test_belief_replay_is_the_triples_run(dataset, tmp_path, rerun_cli):
+    """Particles come from re-running the filter: the same run as `blindsearch belief`."""
+    from blindsearch.belief.reconstruct import reconstruct_dataset
+    from blindsearch.ingest.dataset import read_dataset
+    from blindsearch.viz.belief_replay import replay_episode
+
+    triples = tmp_path / "triples.parquet"
+    df = reconstruct_dataset(dataset, triples, n_particles=150, seed=7)
+    ds = read_dataset(dataset)
+    ep = 1
+    rows = df[df["episode_index"] == ep]
+    parts, mixes, x_rep = replay_episode(ds.episode(ep), ds.scene, triples, ep,
+                                         meta=ds.meta(ep), particles_every=3,
+                                         max_particles=40)
+    # Identical x̂ to the reconstruction's, frame by frame (same stream, same settings).
+    np.testing.assert_array_equal(x_rep, rows[["bx", "by", "bz"]].to_numpy())
+    np.testing.assert_array_equal(mixes.frames, rows["frame_index"].to_numpy())
+    np.testing.assert_array_equal(mixes.lengths, rows["n_modes"].to_numpy())
+    n = len(rows)
+    assert len(parts) == (n + 2) // 3 and np.all(parts.lengths == 40)
+    # Weights renormalised per step over the kept particles.
+    o = parts.offsets
+    np.testing.assert_allclose(np.add.reduceat(parts.weights, o[:-1]), 1.0)
+
+    out = tmp_path / "replay.rrd"
+    record_dataset(dataset, out, episode=ep, triples=triples, particles_every=3,
+                   max_particles=40)
+    s = read_summary(out)
+    assert s.rows["/world/belief/particles"] == len(parts)
+    assert s.instances[("/world/belief/particles", "Points3D:positions")] == 40 * len(parts)
+    assert s.instances[("/world/belief/particles", "Points3D:colors")] == 40 * len(parts)
+    assert s.rows["/world/belief/gmm"] == n
+    assert s.instances[("/world/belief/gmm", "Ellipsoids3D:centers")] == rows["n_modes"].sum()
+    assert s.timelines["/world/belief/gmm"] == {"frame", "time"}
+    assert_verified(rerun_cli, out)
+
+
+def test_replay_needs_the_config(dataset, tmp_path):
+    from blindsearch.errors import BadInput
+    from blindsearch.ingest.dataset import read_dataset
+
+    path = tmp_path / "t.parquet"
+    _triples(read_dataset(dataset).episode(0), 0).to_parquet(path, index=False)
+    with pytest.raises(BadInput, match="no configuration"):
+        record_dataset(dataset, tmp_path / "x.rrd", episode=0, triples=path)
+    assert not (tmp_path / "x.rrd").exists()

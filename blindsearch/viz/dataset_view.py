@@ -62,6 +62,14 @@ class BeliefTrack:
     columns: dict[str, np.ndarray]  # any of H_lower, H_upper, ess, err, sigma_max, ...
     particles: PackedParticles | None = None
     mixtures: PackedMixtures | None = None
+    replay_deviation: float | None = None  # max |x̂ replayed - x̂ triples| (m)
+
+
+def _replay_deviation(b: BeliefTrack, frames: np.ndarray, x_rep: np.ndarray) -> float:
+    common, ib, ir = np.intersect1d(b.frames, frames, return_indices=True)
+    if len(common) != len(b.frames) or len(common) != len(frames):
+        return float("inf")
+    return float(np.max(np.abs(b.x_hat[ib] - x_rep[ir]), initial=0.0))
 
 
 @dataclass(frozen=True)
@@ -160,11 +168,15 @@ def load_episode(dataset: str | Path, episode: int = 0, triples: str | Path | No
         if particles:
             from blindsearch.viz.belief_replay import replay_episode
 
-            parts, mixes = replay_episode(df, scene, triples, episode,
-                                          particles_every=particles_every,
-                                          max_particles=max_particles)
+            parts, mixes, x_rep = replay_episode(df, scene, triples, episode,
+                                                 meta=ds.meta(episode),
+                                                 particles_every=particles_every,
+                                                 max_particles=max_particles)
+            # The replay is the same run as the triples' (same seed, same settings); if
+            # the belief code changed since the file was written, say so in the recording.
+            dev = _replay_deviation(belief, mixes.frames, x_rep)
             belief = BeliefTrack(belief.frames, belief.t, belief.x_hat, belief.U,
-                                 belief.columns, parts, mixes)
+                                 belief.columns, parts, mixes, dev)
     paths = []
     if overview:
         for i in range(min(n_ep, OVERVIEW_MAX_EPISODES)):
@@ -345,6 +357,15 @@ def _log_belief(rec: Any, b: BeliefTrack, data: EpisodeData) -> None:
         r = np.flatnonzero(c["reinit"])
         log_events(rec, "log/belief", b.frames[r], b.t[r],
                    ["belief re-initialised (all particles died)"] * len(r), "WARN")
+    if b.replay_deviation is not None:
+        ok_replay = b.replay_deviation <= 1e-9
+        text = ("particles and belief GMMs: the filter re-run with the triples' seed and "
+                "settings" + (" (identical x̂)" if ok_replay else
+                              f"; WARNING: its x̂ differs from the triples' by up to "
+                              f"{b.replay_deviation:.3g} m (the belief code changed since "
+                              "the triples were written?)"))
+        log_events(rec, "log/belief", b.frames[:1], b.t[:1], [text],
+                   "INFO" if ok_replay else "WARN")
     if b.particles is not None and len(b.particles):
         log_particles(rec, "world/belief/particles", b.particles)
     if b.mixtures is not None and len(b.mixtures):

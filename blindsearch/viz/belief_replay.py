@@ -1,0 +1,138 @@
+"""Re-run the belief reconstruction of one episode to get what the triples file leaves out.
+
+The triples file (contract 2) holds per-step summaries only (x̂, U, ESS, ...). The dataset
+view also wants the particles and the belief GMM of every step, which would make the file
+a thousand times larger; instead the filter is re-run for the one episode shown, exactly
+as ``blindsearch belief`` ran it (``blindsearch.belief.reconstruct``):
+
+* the settings are the ``params`` recorded in ``TRIPLES.parquet.config.json``;
+* the random stream is the episode's own, ``SeedSequence(seed).spawn(n)[episode]``
+  (= ``SeedSequence(seed, spawn_key=(episode,))``), so the replay is the same run, not a
+  similar one: its x̂ equals the triples' x̂ (tested; the view logs a warning if not);
+* the initial belief is the episode's start region (``init = "region"``), else the
+  workspace; motion = the tracked displacement between consecutive valid frames, the
+  first frame an update without motion; sensation = the map's at the tracked position.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from blindsearch.errors import BadInput
+from blindsearch.scene import Scene, StartRegion
+from blindsearch.viz.shapes import PackedMixtures, PackedParticles, decimate_indices
+
+
+def read_triples_config(triples: str | Path) -> dict[str, Any]:
+    """The resolved configuration written beside a triples file (``.config.json``)."""
+    path = Path(str(triples) + ".config.json")
+    if not path.is_file():
+        raise BadInput("no configuration beside the triples file (needed to re-run the "
+                       "filter; use --no-particles for the summaries only)", path)
+    try:
+        cfg = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise BadInput(f"invalid JSON ({e.msg})", path, f"line {e.lineno}") from None
+    if "seed" not in cfg or not isinstance(cfg.get("params", {}), dict):
+        raise BadInput("missing 'seed' or 'params'", path)
+    return cfg
+
+
+def _init(scene: Scene, region: Any, mode: str) -> StartRegion | None:
+    if mode == "workspace" or not isinstance(region, str) or not region:
+        return None
+    return next((r for r in scene.start_regions if r.name == region), None)
+
+
+def replay_episode(frames: pd.DataFrame, scene: Scene, triples: str | Path, episode: int, *,
+                   meta: dict[str, Any] | None = None, particles_every: int = 1,
+                   max_particles: int | None = 1000
+                   ) -> tuple[PackedParticles | None, PackedMixtures, np.ndarray]:
+    """Particles and belief GMMs per filtered frame of ``episode``, and the replayed x̂.
+
+    Parameters
+    ----------
+    frames : DataFrame
+        The episode's frames (``Dataset.episode``).
+    scene : Scene
+        The dataset's map.
+    triples : path
+        The triples file; its ``.config.json`` gives seed and settings.
+    episode : int
+        The episode's index in the dataset (its random stream).
+    meta : dict, optional
+        The episode's metadata (``start_region``), for the initial belief.
+    particles_every, max_particles : int
+        Keep the particles of every K-th filtered frame, at most M of them (even stride);
+        ``max_particles=0`` keeps none. The GMM is kept on every frame (it is small).
+
+    Returns
+    -------
+    particles : PackedParticles or None
+    mixtures : PackedMixtures
+    x_hat : (n, 3) array, one row per filtered (valid) frame
+    """
+    from blindsearch.belief.models import MotionModel
+    from blindsearch.belief.reconstruct import ReconstructionParams
+    from blindsearch.belief.tracker import BeliefTracker
+
+    cfg = read_triples_config(triples)
+    try:
+        p = ReconstructionParams(**cfg.get("params", {}))
+    except TypeError as e:
+        raise BadInput(f"unknown reconstruction setting ({e})",
+                       str(triples) + ".config.json", "params") from None
+    rng = np.random.default_rng(np.random.SeedSequence(int(cfg["seed"]),
+                                                       spawn_key=(int(episode),)))
+    valid = frames["valid"].to_numpy(bool) if "valid" in frames else np.ones(len(frames), bool)
+    pos = frames[["x", "y", "z"]].to_numpy(float)[valid]
+    t = frames["t"].to_numpy(float)[valid]
+    fidx = frames["frame_index"].to_numpy(np.int64)[valid] if "frame_index" in frames \
+        else np.flatnonzero(valid)
+    sens = scene.sensation(pos) if len(pos) else np.zeros((0, 4))
+    tracker = BeliefTracker(
+        scene, p.n_particles, rng, init=_init(scene, (meta or {}).get("start_region"), p.init),
+        motion=MotionModel(p.motion_diffusion, p.motion_fraction),
+        bandwidth=p.bandwidth, covariance_floor=p.covariance_floor,
+        likelihood_floor=p.likelihood_floor, jitter_cap=p.jitter_cap, n_moves=p.n_moves,
+        uniform_fraction=p.uniform_fraction, resample_threshold=p.resample_threshold,
+        resampler=p.resampler)
+    n = len(pos)
+    keep_parts = max_particles != 0
+    sel = decimate_indices(p.n_particles, max_particles)
+    every = max(1, int(particles_every))
+    x_hat = np.empty((n, 3))
+    gw, gm, gc, glen = [], [], [], np.zeros(n, np.int64)
+    pp, pw, pf = [], [], []
+    for i in range(n):
+        # The same sequence of calls as blindsearch.belief.reconstruct.reconstruct_episode.
+        if i == 0:
+            s = tracker.step(np.zeros(3), sens[0], noise_std=0.0)
+        else:
+            tracker.dt = float(t[i] - t[i - 1])
+            s = tracker.step(pos[i] - pos[i - 1], sens[i])
+        x_hat[i] = s.x_hat
+        gw.append(np.asarray(s.weights, float))
+        gm.append(np.asarray(s.means, float))
+        gc.append(np.asarray(s.covariances, float))
+        glen[i] = len(gw[-1])
+        if keep_parts and i % every == 0:
+            w = np.asarray(tracker.weights, float)[sel]
+            pp.append(np.asarray(tracker.particles, np.float32)[sel])
+            pw.append(w / max(w.sum(), 1e-300))
+            pf.append(i)
+    mixes = PackedMixtures(fidx, t, glen,
+                           np.concatenate(gw) if n else np.zeros(0),
+                           np.concatenate(gm) if n else np.zeros((0, 3)),
+                           np.concatenate(gc) if n else np.zeros((0, 3, 3)))
+    parts = None
+    if pf:
+        pf_a = np.asarray(pf)
+        parts = PackedParticles(fidx[pf_a], t[pf_a], np.full(len(pf), len(sel), np.int64),
+                                np.concatenate(pp), np.concatenate(pw))
+    return parts, mixes, x_hat
