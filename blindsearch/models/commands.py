@@ -45,15 +45,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--k-min", type=int, default=1, help="smallest K per segment (default 1)")
     p.add_argument("--k-max", type=int, default=40, help="largest K per segment (default 40)")
     p.add_argument("--k-step", type=int, default=1, help="K step of the sweep (default 1)")
-    p.add_argument("--n-init", type=int, default=2, help="EM restarts per K (default 2)")
+    p.add_argument("--n-init", type=int, default=1,
+                   help="k-means initialisations per EM fit (default 1)")
+    p.add_argument("--restarts", type=int, default=3,
+                   help="independently seeded fits at each segment's chosen K, best kept "
+                        "(default 3)")
     p.add_argument("--u-feature", choices=U_FEATURE_CHOICES, default="H_upper",
                    help="belief quantity used as U (default H_upper, the paper's)")
     p.add_argument("--u-bounds", type=_bounds, default=None, metavar="LO,HI",
                    help="raw U mapped to [0,1] (default: the training data's min,max)")
     p.add_argument("--segmentation", default="air+heading",
                    help="segmentation rule: air+heading (default), air+table, none")
-    p.add_argument("--max-iter", type=int, default=200, help="EM iterations per fit")
-    p.add_argument("--final-max-iter", type=int, default=300,
+    p.add_argument("--max-iter", type=int, default=100, help="EM iterations per fit (100)")
+    p.add_argument("--final-max-iter", type=int, default=100,
                    help="EM iterations of the joint refit")
     p.add_argument("--scene-name", default=None,
                    help="scene name to record (default: from the triples' config, if any)")
@@ -111,7 +115,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
     path: Path = args.triples
     if not path.is_file():
         raise BadInput("no such file", path)
-    for name in ("k_min", "k_max", "k_step", "n_init", "max_iter", "final_max_iter"):
+    for name in ("k_min", "k_max", "k_step", "n_init", "restarts", "max_iter",
+                 "final_max_iter"):
         if getattr(args, name) < 1:
             raise BadInput("must be >= 1", None, f"option --{name.replace('_', '-')}")
     if args.k_max < args.k_min:
@@ -126,12 +131,14 @@ def cmd_fit(args: argparse.Namespace) -> int:
     model, report = fit_policy(
         triples, u_feature=args.u_feature, u_bounds=args.u_bounds,
         segmentation=args.segmentation, k_values=k_values, n_init=args.n_init,
+        n_restarts_chosen=args.restarts,
         max_iter=args.max_iter, final_max_iter=args.final_max_iter, seed=args.seed,
         workers=workers, scene_name=scene_name, source=str(path),
         provenance={"triples_file": str(path.resolve()), "triples_sha256": _sha256(path)})
     config = {
         "command": "fit", "triples": str(path.resolve()), "out": str(args.out),
         "seed": args.seed, "workers": workers, "k_values": k_values, "n_init": args.n_init,
+        "restarts": args.restarts,
         "u_feature": args.u_feature, "u_bounds": list(report.u_bounds),
         "u_bounds_source": "given" if args.u_bounds else "training data min/max",
         "segmentation": args.segmentation, "max_iter": args.max_iter,

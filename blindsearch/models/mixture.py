@@ -306,8 +306,12 @@ class Conditioner:
         z_off = -np.einsum("kij,kj->ki", l_inv, mu_in)
         m_off = mu[:, o] - np.einsum("kij,kj->ki", a, mu_in)
         self._matrix = np.ascontiguousarray(
-            np.concatenate([l_inv.reshape(k * di, di), a.reshape(k * do, di)], axis=0).T)
-        self._offset = np.concatenate([z_off.reshape(-1), m_off.reshape(-1)])
+            np.concatenate([l_inv.transpose(1, 0, 2).reshape(di * k, di),
+                            a.reshape(k * do, di)], axis=0).T)
+        # The whitened part is laid out (d_in, K), input-dimension major, so the per-
+        # component sum of squares adds d_in contiguous rows of length K (fast), the
+        # means part (K, d_out) as the caller wants it.
+        self._offset = np.concatenate([z_off.T.reshape(-1), m_off.reshape(-1)])
         self._n_z = k * di
         self._k, self._di, self._do = k, di, do
         self.log_norm = (np.log(np.maximum(gmm.weights, 1e-300)) - 0.5 * di * _LOG_2PI
@@ -349,7 +353,7 @@ class Conditioner:
             z = (X[s:s + step] - self.center) @ mat_z
             z += off_z
             z *= z
-            out[s:s + step] = self.log_norm - 0.5 * z.reshape(-1, self._k, self._di).sum(axis=2)
+            out[s:s + step] = self.log_norm - 0.5 * z.reshape(-1, self._di, self._k).sum(axis=1)
         return out
 
     def evaluate(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -375,7 +379,7 @@ class Conditioner:
             z = y[:, :self._n_z]
             z *= z
             w[s:s + step] = _softmax_rows(
-                self.log_norm - 0.5 * z.reshape(-1, k, self._di).sum(axis=2))
+                self.log_norm - 0.5 * z.reshape(-1, self._di, k).sum(axis=1))
             m[s:s + step] = y[:, self._n_z:].reshape(-1, k, self._do)
         return w, m
 
@@ -390,9 +394,11 @@ class Conditioner:
         y += self._offset
         z = y[:self._n_z]
         z *= z
-        lw = self.log_norm - 0.5 * z.reshape(self._k, self._di).sum(axis=1)
-        lw -= lw.max()
-        w = np.exp(lw)
+        w = z.reshape(self._di, self._k).sum(axis=0)
+        w *= -0.5
+        w += self.log_norm
+        w -= w.max()
+        np.exp(w, out=w)
         w /= w.sum()
         return w, y[self._n_z:].reshape(self._k, self._do)
 

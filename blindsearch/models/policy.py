@@ -33,6 +33,8 @@ A raw agreement test over all components, as in the authors' code, almost never 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from blindsearch.models.model import DIRECTION_DIMS, INPUT_DIMS, PolicyModel
@@ -43,9 +45,11 @@ _TINY = 1e-12
 def _unit_or_none(v: np.ndarray | None) -> np.ndarray | None:
     if v is None:
         return None
-    v = np.asarray(v, dtype=np.float64).reshape(3)
-    n = float(np.sqrt(v @ v))
-    if not np.isfinite(n) or n < _TINY:
+    v = np.asarray(v, dtype=np.float64)
+    if v.shape != (3,):
+        v = v.reshape(3)
+    n = math.sqrt(float(v @ v))
+    if not n >= _TINY or n == math.inf:  # zero, nan or inf: no usable heading
         return None
     return v / n
 
@@ -72,11 +76,13 @@ class _Base:
         x[:3] = x_hat
         u = (float(raw_u) - self._u_lo) * self._u_scale
         if self.clip_u:
-            u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+            u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)  # (nan passes through)
         x[3] = u
-        if not np.all(np.isfinite(x)):
+        pi, m = self._cond.evaluate_one(x)
+        # A non-finite input makes every weight nan; one scalar test catches it.
+        if not pi[0] == pi[0]:
             raise ValueError(f"non-finite belief input x_hat={x_hat}, U={raw_u}")
-        return self._cond.evaluate_one(x)
+        return pi, m
 
     def reset(self) -> None:
         """Forget the heading and the counters (a new episode)."""
@@ -213,8 +219,12 @@ class DirectionConsistentGMR(_Base):
         super().reset()
         self._prev_agree: float | None = None
         self.last_conditional_weights: np.ndarray | None = None
-        self.followed: int | None = None
         self.last_switched = False
+
+    @property
+    def followed(self) -> int | None:
+        """The component with the largest alpha at the last step (None before the first)."""
+        return None if self.last_weights is None else int(np.argmax(self.last_weights))
 
     def direction(self, x_hat: np.ndarray, U: float, current_direction: np.ndarray | None = None
                   ) -> np.ndarray:
@@ -231,44 +241,52 @@ class DirectionConsistentGMR(_Base):
             from the conditional.
         """
         pi, m = self._conditional(x_hat, U)
+        # Cosines with the unit means, without forming them: (m @ d) / |m|.
         norms = np.sqrt(np.einsum("ij,ij->i", m, m))
         np.maximum(norms, _TINY, out=norms)
-        u = m / norms[:, None]
         ref = _unit_or_none(current_direction)
         if ref is None:
             ref = self._last
         switched = False
         if ref is None:
-            ref = u[_draw(pi, self.rng)]
+            k = _draw(pi, self.rng)
+            ref = m[k] / norms[k]
             switched = True  # the first choice; not counted in n_switches
+            c = m @ ref
+            c /= norms
         else:
-            agree = float(pi[(u @ ref) >= self.agree_cos].sum())
+            c = m @ ref
+            c /= norms
+            agree = float(pi @ (c >= self.agree_cos))
             collapsed = (self._prev_agree is not None
                          and agree < self.collapse_ratio * self._prev_agree)
             if agree < self.min_agree_weight or collapsed:
-                ref = u[_draw(pi, self.rng)]
+                k = _draw(pi, self.rng)
+                ref = m[k] / norms[k]
+                c = m @ ref
+                c /= norms
                 switched = True
                 self.n_switches += 1
-        c = u @ ref
         np.minimum(c, 1.0, out=c)
         np.maximum(c, -1.0, out=c)
         alpha = np.arccos(c)
         alpha *= -1.0 / self.temperature
         np.exp(alpha, out=alpha)
         alpha *= pi
-        total = alpha.sum()
+        total = float(alpha.sum())
         if not total > 0:  # every product underflowed (tiny temperature): redo in log space
             alpha = np.log(np.maximum(pi, 1e-300)) - np.arccos(c) / self.temperature
             alpha = np.exp(alpha - alpha.max())
-            total = alpha.sum()
+            total = float(alpha.sum())
         alpha /= total
         v = alpha @ m
-        n = float(np.sqrt(v @ v))
+        n = math.sqrt(float(v @ v))
         out = v / n if n >= _TINY else ref
-        self._prev_agree = float(pi[(u @ out) >= self.agree_cos].sum())
+        c_out = m @ out
+        c_out /= norms
+        self._prev_agree = float(pi @ (c_out >= self.agree_cos))
         self.last_weights = alpha
         self.last_conditional_weights = pi
-        self.followed = int(np.argmax(alpha))
         self.last_switched = switched
         self._last = out
         return out
