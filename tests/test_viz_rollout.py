@@ -156,3 +156,61 @@ def test_bad_rollout_inputs(tmp_path):
     with pytest.raises(BadInput, match="cannot read trajectory"):
         record_rollout(tmp_path, tmp_path / "x.rrd")
     assert not (tmp_path / "x.rrd").exists()
+
+
+def test_view_of_a_real_rollout_directory(tmp_path, rerun_cli):
+    """The control loop's own output (run_rollouts, point probe) opens in the rollout view."""
+    from blindsearch.control import run_rollouts
+
+    out = tmp_path / "greedy"
+    run_rollouts(None, "greedy", 1, out, start_region="front", seed=3, arm="point",
+                 teleport={"target": (-0.1, 0.1, 0.04), "at_time": 0.5},
+                 episode={"time_budget": 1.5, "n_particles": 200, "record_particles": 50},
+                 plot=False)
+    runs, config = read_rollouts(out)
+    tr = runs[0].trajectory
+    n = len(tr)
+    rrd = tmp_path / "real.rrd"
+    record_rollout(out, rrd, max_particles=20)
+    s = read_summary(rrd)
+    assert s.rows["/world/tip"] == n
+    assert s.rows["/plots/belief/entropy/U"] == n
+    assert not any(e.startswith("/world/arm") for e in s.entities)  # the point probe
+    assert s.rows["/world/events/teleport"] == int(tr["teleported"].sum()) == 1
+    m = len(runs[0].particles["t"])  # every 10th belief step (the loop's default)
+    assert m > 0
+    assert s.rows["/world/belief/particles"] == m
+    assert s.instances[("/world/belief/particles", "Points3D:positions")] == 20 * m
+    assert_verified(rerun_cli, rrd)
+
+
+def test_record_demo_writes_every_view(rollout_dir, tmp_path, rerun_cli):
+    """The demo's entry point: one recording (and PNG) per view it is given."""
+    from blindsearch.belief.reconstruct import reconstruct_dataset
+    from blindsearch.ingest.dataset import EpisodeRecord, write_dataset
+    from blindsearch.viz import record_demo
+
+    try:
+        from blindsearch.models import save
+    except ImportError:
+        from blindsearch.models.files import save
+    t = np.arange(30) / 20.0
+    frames = pd.DataFrame({"t": t, "x": -0.2 + 0.05 * t, "y": 0.0 * t,
+                           "z": np.maximum(0.1 - 0.1 * t, 0.03)})
+    ds = write_dataset(tmp_path / "ds", [EpisodeRecord(frames, {"start_region": "front"})],
+                       fps=20.0, scene=Scene.default())
+    triples = tmp_path / "triples.parquet"
+    reconstruct_dataset(ds, triples, n_particles=100, seed=0)
+    model = save(_model(), tmp_path / "model")
+    out = tmp_path / "viz"
+    paths = record_demo(out, dataset=ds, triples=triples, model=model,
+                        rollout_dirs=[rollout_dir], max_particles=30)
+    assert [p.name for p in paths] == ["dataset.rrd", "model.rrd", "rollout_gmr.rrd"]
+    for p in paths:
+        assert p.with_suffix(".png").is_file()
+        assert read_summary(p).n_blueprints == 1
+        assert_verified(rerun_cli, p)
+    s = read_summary(out / "dataset.rrd")
+    assert s.rows["/world/belief/particles"] == 30
+    # The rollout's modes come from the demo's model.
+    assert "/world/policy/modes" in read_summary(out / "rollout_gmr.rrd").entities
