@@ -48,3 +48,4 @@ def test_view_unknown_path_exit_2(tmp_path, capsys):
     assert main(["view", str(tmp_path), "--rrd", str(tmp_path / "x.rrd")]) == 2
     assert "not a dataset" in capsys.readouterr().err
     assert not (tmp_path / "x.rrd").exists()
+

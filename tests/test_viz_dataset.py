@@ -8,14 +8,19 @@ import pytest
 
 from blindsearch.ingest.dataset import EpisodeRecord, write_dataset
 from blindsearch.scene import Scene
+from blindsearch.viz.blueprints import dataset_blueprint
 from blindsearch.viz.dataset_view import load_episode, record_dataset
 from blindsearch.viz.recording import read_summary
 from blindsearch.viz.scene import scene_entities
 
 try:
-    from viz_helpers import assert_verified, rerun_cli  # noqa: F401 (fixture)
+    from viz_helpers import assert_blueprint_shows, assert_verified, rerun_cli  # noqa: F401
 except ImportError:  # tests/ as a package
-    from tests.viz_helpers import assert_verified, rerun_cli  # noqa: F401
+    from tests.viz_helpers import (  # noqa: F401
+        assert_blueprint_shows,
+        assert_verified,
+        rerun_cli,
+    )
 
 FPS = 50.0
 
@@ -85,6 +90,7 @@ def test_dataset_view_without_belief(dataset, tmp_path, rerun_cli):
     assert s.instances[("/world/trajectory", "LineStrips3D:strips")] == 2
     assert "/world/belief/x_hat" not in s.entities
     assert s.n_blueprints == 1
+    assert_blueprint_shows(dataset_blueprint(False), s)
     assert_verified(rerun_cli, out)
 
 
@@ -107,6 +113,7 @@ def test_dataset_view_with_triples(dataset, tmp_path, rerun_cli):
         assert s.rows[f"/plots/belief/{ent}"] == m, ent
         assert s.timelines[f"/plots/belief/{ent}"] == {"frame", "time"}
     assert s.rows["/log/belief"] == 1  # one reinit flagged
+    assert_blueprint_shows(dataset_blueprint(True), s)
     assert_verified(rerun_cli, out)
 
 

@@ -10,6 +10,7 @@ from scipy.stats import multivariate_normal
 from blindsearch.models.mixture import GaussianMixture
 from blindsearch.models.model import PolicyModel
 from blindsearch.scene import Scene
+from blindsearch.viz.blueprints import model_blueprint
 from blindsearch.viz.model_view import (
     INPUT_DIMS,
     belief_grid,
@@ -21,9 +22,13 @@ from blindsearch.viz.recording import read_summary
 from blindsearch.viz.shapes import covariance_ellipsoids
 
 try:
-    from viz_helpers import assert_verified, rerun_cli  # noqa: F401 (fixture)
+    from viz_helpers import assert_blueprint_shows, assert_verified, rerun_cli  # noqa: F401
 except ImportError:  # tests/ as a package
-    from tests.viz_helpers import assert_verified, rerun_cli  # noqa: F401
+    from tests.viz_helpers import (  # noqa: F401
+        assert_blueprint_shows,
+        assert_verified,
+        rerun_cli,
+    )
 
 
 def _random_spd(rng: np.random.Generator, d: int, scale: float) -> np.ndarray:
@@ -100,6 +105,7 @@ def test_model_recording(tmp_path, rerun_cli):
     assert s.rows["/plots/modes/mean_modes_per_belief"] == len(levels)
     np.testing.assert_allclose(data.weights, model.gmm.weights)
     np.testing.assert_allclose(data.means, model.gmm.means[:, 3:6])
+    assert_blueprint_shows(model_blueprint(), s)
     assert_verified(rerun_cli, out)
 
 

@@ -9,13 +9,18 @@ import pandas as pd
 import pytest
 
 from blindsearch.scene import Scene
+from blindsearch.viz.blueprints import rollout_blueprint
 from blindsearch.viz.recording import read_summary
 from blindsearch.viz.rollout_view import policy_modes, read_rollouts, record_rollout
 
 try:
-    from viz_helpers import assert_verified, rerun_cli  # noqa: F401 (fixture)
+    from viz_helpers import assert_blueprint_shows, assert_verified, rerun_cli  # noqa: F401
 except ImportError:  # tests/ as a package
-    from tests.viz_helpers import assert_verified, rerun_cli  # noqa: F401
+    from tests.viz_helpers import (  # noqa: F401
+        assert_blueprint_shows,
+        assert_verified,
+        rerun_cli,
+    )
 
 N = 40
 TELEPORT_AT = 25
@@ -131,6 +136,7 @@ def test_rollout_recording(rollout_dir, tmp_path, rerun_cli):
     assert s.rows["/plots/belief/entropy/teleport"] == 1
     assert s.rows["/log/events"] == 2  # teleport + goal reached
     assert s.instances[("/world/runs", "LineStrips3D:strips")] == 2
+    assert_blueprint_shows(rollout_blueprint(), s)
     assert_verified(rerun_cli, out)
 
 

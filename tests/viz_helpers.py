@@ -51,3 +51,14 @@ def assert_verified(rerun_cli: tuple[list[str], dict] | None, path: Path) -> Non
                        env=env, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "without error" in r.stdout + r.stderr
+
+
+def assert_blueprint_shows(blueprint, summary) -> None:
+    """Every view of ``blueprint`` has at least one entity of the recording under its origin."""
+    from blindsearch.viz.blueprints import view_origins
+
+    origins = view_origins(blueprint)
+    assert len(origins) >= 4
+    for o in origins:
+        o = "/" + o.strip("/")
+        assert any(e == o or e.startswith(o + "/") for e in summary.entities), o

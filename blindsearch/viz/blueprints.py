@@ -29,7 +29,8 @@ def dataset_blueprint(with_belief: bool) -> Any:
         ]
     else:
         plots.append(rrb.TimeSeriesView(origin="plots/hand", name="hand speed (m/s)"))
-    plots.append(rrb.TextLogView(origin="log", name="events"))
+    plots.append(rrb.Tabs(rrb.TextLogView(origin="log", name="events"),
+                          rrb.TextDocumentView(origin="log/episode", name="episode")))
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial3DView(origin="world", name="scene"),
@@ -50,8 +51,9 @@ def model_blueprint() -> Any:
             rrb.Spatial3DView(origin="world", name="policy model"),
             rrb.Vertical(
                 rrb.BarChartView(origin="plots/model/weights", name="component weights"),
-                rrb.TimeSeriesView(origin="plots/modes", name="modes per query vs U level"),
-                rrb.TextLogView(origin="log", name="model"),
+                rrb.TimeSeriesView(origin="plots/modes", name="modes per belief vs U level"),
+                rrb.Tabs(rrb.TextLogView(origin="log", name="U levels"),
+                         rrb.TextDocumentView(origin="log/model", name="model")),
             ),
             column_shares=[3, 2],
         ),
@@ -70,10 +72,25 @@ def rollout_blueprint() -> Any:
                 rrb.TimeSeriesView(origin="plots/belief/entropy", name="uncertainty U"),
                 rrb.TimeSeriesView(origin="plots/contact", name="contact force (N)"),
                 rrb.TimeSeriesView(origin="plots/belief/error", name="error |x̂ - x| (m)"),
-                rrb.TimeSeriesView(origin="plots/sensation", name="sensation"),
+                rrb.Tabs(rrb.TimeSeriesView(origin="plots/sensation", name="sensation"),
+                         rrb.TimeSeriesView(origin="plots/policy", name="speed, active modes")),
                 rrb.TextLogView(origin="log", name="events"),
             ),
             column_shares=[3, 2],
         ),
         _time_panel(),
     )
+
+
+def view_origins(blueprint: Any) -> list[str]:
+    """The origin of every view in ``blueprint`` (for checks that each shows something)."""
+    out: list[str] = []
+
+    def walk(node: Any) -> None:
+        if hasattr(node, "origin"):
+            out.append(str(node.origin))
+        for child in getattr(node, "contents", None) or ():
+            walk(child)
+
+    walk(blueprint.root_container)
+    return out
