@@ -324,8 +324,14 @@ class InfoGainController(Controller):
     3. take ``n_hypotheses`` of them as possible true positions, predict the sensations
        each would feel at ``n_obs`` points along its move (``Scene.sensation``), and
        update a copy of the weights with the same ``1 - JSD`` likelihood the filter uses;
-    4. score ``E[H(b̄) - H(b')] - distance_cost * (|x_g - x̂'| - |x_g - x̂|)`` with H a voxel
-       histogram entropy (nats) and x̂' = x̂ moved (slid) along ``a``.
+    4. score ``E[H(b̄) - H(b')] - distance_cost * (E|x_g - x'| - E|x_g - x|)``, with H a
+       voxel histogram entropy (nats) and the distances expected over the belief's
+       particles before (x) and after (x') the move.
+
+    The distance cost (nats per metre of expected progress) trades information against
+    progress: a binary touch outcome is worth at most log 2 = 0.69 nats, so with the
+    default 5 nats/m a 5 cm step towards the goal (0.25 nats) does not drown a decisive
+    touch, and once localised (no gain anywhere) the planner goes to the goal.
 
     The direction with the best score is held until the next re-plan. With ``plies > 1``
     each hypothesis's posterior is the prior of the next ply (recursive, as the paper
@@ -338,7 +344,7 @@ class InfoGainController(Controller):
 
     def __init__(self, scene: Scene, speed: SpeedLaw | None = None, step: float = 0.05,
                  n_obs: int = 3, n_particles: int = 150, n_hypotheses: int = 12,
-                 distance_cost: float = 20.0, voxel: float = 0.01, plies: int = 1,
+                 distance_cost: float = 5.0, voxel: float = 0.01, plies: int = 1,
                  replan_period: float = 0.25, n_azimuth: int = 8,
                  likelihood_floor: float = 1e-3) -> None:
         super().__init__(scene, speed)
@@ -405,7 +411,9 @@ class InfoGainController(Controller):
         w = np.exp(logw - logw.max())
         w /= w.sum()
         n = len(pts)
-        dist0 = float(np.linalg.norm(self.goal - x_hat))
+        # Expected distance to the goal under the belief (not from x̂ alone: x̂ jumps
+        # between the modes of a multimodal belief, the expectation does not).
+        dist0 = float(np.sum(w * np.linalg.norm(self.goal - pts, axis=1)))
         to_goal = _unit(self.goal - x_hat)
         dirs = self._dirs if to_goal is None else np.vstack([self._dirs, to_goal])
         scores = np.empty(len(dirs))
@@ -430,7 +438,7 @@ class InfoGainController(Controller):
             h_post = voxel_entropy(moved, pw, self.voxel)
             gain = h_prior - float(np.mean(h_post))
             x_next = slide_points(x_hat[None], self.step * d, self._lo, self._hi)[0]
-            progress = float(np.linalg.norm(self.goal - x_next)) - dist0
+            progress = float(np.sum(w * np.linalg.norm(self.goal - moved, axis=1))) - dist0
             scores[a] = gain - self.distance_cost * progress
             if depth > 1:
                 # recursive: the mean over hypotheses of the best next-ply score

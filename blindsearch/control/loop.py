@@ -282,40 +282,39 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
     timing = {"physics": 0.0, "belief": 0.0, "controller": 0.0}
     wall0 = _time.perf_counter()
 
-    # Period 0: stand still and feel (the first sensation before any move).
-    t0 = _time.perf_counter()
-    info = arm_obj.command(np.zeros(3))
-    timing["physics"] += _time.perf_counter() - t0
-    odo_acc = np.asarray(info.odometry, dtype=float).copy()
-    t0 = _time.perf_counter()
-    summary = tracker.step(odo_acc, np.asarray(info.sensation, dtype=float), filter_noise)
-    timing["belief"] += _time.perf_counter() - t0
-    odo_acc[:] = 0.0
-    n_belief = 1
+    # Period 0 stands still and feels: the first belief update uses its sensation, then
+    # one update every `belief_every` periods. Row k describes period k (t = its end).
+    summary = tracker.summary()
+    info = None
+    odo_acc = np.zeros(3)
+    pending = 0
+    n_belief = 0
     last_cmd_dir = np.zeros(3)
     cur_heading = np.zeros(3)
-    t_now = dt
-    reached = bool(info.goal_touched)
+    t_now = 0.0
+    reached = False
     teleported_at: float | None = None
     err_before_teleport = float("nan")
     v = np.zeros(3)
     k = 0
     while not reached and t_now < time_budget - 1e-9:
-        if k > 0 and k % belief_every == 0:
+        fresh = False
+        if info is not None and (n_belief == 0 or pending >= belief_every):
             t0 = _time.perf_counter()
             summary = tracker.step(odo_acc, np.asarray(info.sensation, dtype=float),
                                    filter_noise)
             timing["belief"] += _time.perf_counter() - t0
             odo_acc[:] = 0.0
+            pending = 0
             n_belief += 1
-            if record_particles and n_belief % particles_every == 0:
+            fresh = True
+            if record_particles and n_belief % particles_every == 1:
                 parts = np.asarray(tracker.particles)
                 idx = np.linspace(0, len(parts) - 1, min(record_particles, len(parts)))
                 idx = idx.astype(int)
                 p_t.append(t_now)
                 p_x.append(parts[idx].astype(np.float32))
                 p_w.append(np.asarray(tracker.weights)[idx].astype(np.float32))
-        fresh = k % belief_every == 0
         t0 = _time.perf_counter()
         if hasattr(controller, "advance"):
             controller.advance(dt)
@@ -330,6 +329,7 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
         t0 = _time.perf_counter()
         info = arm_obj.command(v)
         timing["physics"] += _time.perf_counter() - t0
+        pending += 1
         odo = np.asarray(info.odometry, dtype=float)
         odo_acc += odo
         on = float(np.linalg.norm(odo))
@@ -342,7 +342,7 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
 
         tip = np.asarray(info.tip, dtype=float)
         row = rec[k]
-        row[ci["t"]] = t_now
+        row[ci["t"]] = t_now + dt
         row[ci["x"]:ci["z"] + 1] = tip
         xh = np.asarray(summary.x_hat, dtype=float)
         row[ci["bx"]:ci["bz"] + 1] = xh
