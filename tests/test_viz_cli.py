@@ -18,6 +18,8 @@ def test_detect_kind(tmp_path):
     (tmp_path / "m").mkdir()
     (tmp_path / "m" / "model.json").write_text("{}")
     assert detect_kind(tmp_path / "m") == "model"
+    (tmp_path / "m" / "gmm.npz").write_bytes(b"")
+    assert detect_kind(tmp_path / "m" / "gmm.npz") == "model"
     (tmp_path / "pair.json").write_text(json.dumps({"format": "blindsearch-policy-model"}))
     (tmp_path / "pair.npz").write_bytes(b"")
     assert detect_kind(tmp_path / "pair.npz") == "model"

@@ -64,6 +64,8 @@ def detect_kind(path: str | Path) -> str:
     if p.is_dir() and (p / "model.json").is_file():
         return "model"
     if p.is_file() and p.suffix in (".npz", ".json"):
+        if (p.parent / "model.json").is_file():  # MODEL/gmm.npz or MODEL/model.json
+            return "model"
         header = p if p.suffix == ".json" else p.with_suffix(".json")
         try:
             fmt = json.loads(header.read_text()).get("format") if header.is_file() else None
@@ -107,7 +109,10 @@ def run_view(args: argparse.Namespace) -> int:
 
         if args.belief:
             raise BadInput("--belief applies to a dataset, not a model", None, "--belief")
-        record_model(args.path, out, scene=scene, **common)
+        mp = Path(args.path)
+        if mp.is_file() and (mp.parent / "model.json").is_file():
+            mp = mp.parent  # a file of a model directory: load the directory
+        record_model(mp, out, scene=scene, **common)
     else:
         from blindsearch.viz.rollout_view import record_rollout
 
