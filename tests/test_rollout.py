@@ -1,0 +1,80 @@
+"""Rollout directories: layout, determinism independent of workers, the CLI's errors."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from blindsearch.cli import main
+from blindsearch.control.rollout import aggregate, run_rollouts, run_starts
+from blindsearch.scene import Scene
+
+SCENE = Scene.default()
+FAST = {"n_particles": 60, "time_budget": 1.5}
+
+
+def test_rollout_directory_layout_and_contents(tmp_path):
+    out = tmp_path / "ro"
+    table = run_rollouts(None, "greedy", 3, out, seed=5, arm="point", episode=FAST)
+    assert len(table) == 3
+    for i in range(3):
+        d = out / f"run_{i:03d}"
+        traj = pd.read_parquet(d / "trajectory.parquet")
+        summ = json.loads((d / "summary.json").read_text())
+        assert summ["run"] == i
+        assert len(traj) == summ["steps"] == 150
+        assert summ["path_length"] == pytest.approx(table["path_length"].iloc[i])
+    # the scene's regions in turn
+    assert list(table["start_region"]) == [r.name for r in SCENE.start_regions[:3]]
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["controller"] == "greedy" and cfg["seed"] == 5 and cfg["runs"] == 3
+    assert cfg["episode"]["n_particles"] == 60
+    assert (out / "trajectories.png").stat().st_size > 1000
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "summary.parquet"), table)
+    # nothing left behind beside the output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ro"]
+
+
+def test_runs_do_not_depend_on_the_number_of_workers(tmp_path):
+    a = run_rollouts(None, "greedy", 2, tmp_path / "a", seed=9, workers=1, episode=FAST)
+    b = run_rollouts(None, "greedy", 2, tmp_path / "b", seed=9, workers=2, episode=FAST)
+    cols = ["start_x", "start_y", "start_z", "path_length", "final_error", "end_x"]
+    np.testing.assert_array_equal(a[cols].to_numpy(), b[cols].to_numpy())
+    c = run_rollouts(None, "greedy", 2, tmp_path / "c", seed=10, workers=1, episode=FAST)
+    assert not np.array_equal(a[cols].to_numpy(), c[cols].to_numpy())
+
+
+def test_starts_and_aggregate():
+    assert run_starts(SCENE, 2, start=(0.0, 0.0, 0.1)) == [[0.0, 0.0, 0.1]] * 2
+    assert run_starts(SCENE, 2, start_region="left") == ["left", "left"]
+    df = pd.DataFrame({"controller": ["g"] * 4, "reached": [True, False, True, True],
+                       "path_length": [1.0, 9.0, 3.0, 2.0], "time": [10.0, 99.0, 30.0, 20.0],
+                       "n_switches": [0, 1, 2, 3]})
+    agg = aggregate(df)
+    assert agg["success"].iloc[0] == 0.75
+    assert agg["median_path_m"].iloc[0] == 2.0  # median of the successful runs only
+    assert agg["median_time_s"].iloc[0] == 20.0
+
+
+def test_cli_rollout_runs_and_rejects_bad_input(tmp_path, capsys):
+    out = tmp_path / "cli"
+    rc = main(["rollout", "--controller", "greedy", "--runs", "1", "--out", str(out),
+               "--arm", "point", "--particles", "50", "--time-budget", "0.5",
+               "--start", "0,0,0.1"])
+    assert rc == 0
+    assert (out / "run_000" / "summary.json").exists()
+    capsys.readouterr()
+    # a learned controller without a model
+    assert main(["rollout", "--controller", "gmr", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "needs a MODEL" in err and len(err.strip().splitlines()) == 1
+    # a start inside the table
+    assert main(["rollout", "--controller", "greedy", "--out", str(tmp_path / "y"),
+                 "--start", "0,0,0"]) == 2
+    # a model path that does not exist
+    assert main(["rollout", str(tmp_path / "nope"), "--out", str(tmp_path / "z")]) == 2
+    for name in ("x", "y", "z"):
+        assert not (tmp_path / name).exists()
