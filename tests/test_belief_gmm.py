@@ -1,0 +1,110 @@
+"""Weighted EM against scikit-learn on replicated data; weighted mean-shift; the belief GMM."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from sklearn.cluster import MeanShift
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.mixture import GaussianMixture
+
+from blindsearch.belief import fit_belief_gmm
+from blindsearch.belief.em import component_logpdf, weighted_em
+from blindsearch.belief.linalg3 import det3, inv3, max_eigval_sym3
+from blindsearch.belief.meanshift import weighted_mean_shift
+
+
+def test_closed_form_3x3():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(50, 3, 3))
+    s = a @ np.swapaxes(a, 1, 2) + 0.1 * np.eye(3)
+    inv, det = inv3(s)
+    assert np.allclose(inv, np.linalg.inv(s))
+    assert np.allclose(det, np.linalg.det(s)) and np.allclose(det3(s), det)
+    assert np.allclose(max_eigval_sym3(s), np.linalg.eigvalsh(s)[:, -1])
+    assert np.allclose(max_eigval_sym3(np.eye(3)[None] * 2.0), 2.0)
+
+
+def test_component_logpdf_matches_scipy():
+    from scipy.stats import multivariate_normal
+
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(40, 3)) * 0.1
+    mu = rng.normal(size=(3, 3)) * 0.1
+    a = rng.normal(size=(3, 3, 3)) * 0.05
+    cov = a @ np.swapaxes(a, 1, 2) + 1e-4 * np.eye(3)
+    got = component_logpdf(x, mu, cov)
+    for k in range(3):
+        assert np.allclose(got[:, k], multivariate_normal(mu[k], cov[k]).logpdf(x))
+
+
+@pytest.mark.parametrize("n_iter", [1, 5])
+def test_weighted_em_equals_sklearn_on_replicated_data(n_iter):
+    rng = np.random.default_rng(2)
+    x = np.vstack([rng.normal([0, 0, 0], 0.02, (60, 3)), rng.normal([0.1, 0.05, 0], 0.03,
+                                                                   (40, 3))])
+    counts = rng.integers(1, 6, size=len(x))
+    rep = np.repeat(x, counts, axis=0)
+    pi0 = np.array([0.5, 0.5])
+    mu0 = np.array([[0.01, 0.0, 0.0], [0.08, 0.04, 0.01]])
+    cov0 = np.stack([np.eye(3) * 0.03 ** 2] * 2)
+    reg = 1e-6
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        ref = GaussianMixture(2, covariance_type="full", max_iter=n_iter, tol=0.0, n_init=1,
+                              reg_covar=reg, weights_init=pi0, means_init=mu0,
+                              precisions_init=np.linalg.inv(cov0)).fit(rep)
+    pi, mu, cov, _ = weighted_em(x, counts.astype(float), pi0, mu0, cov0, n_iter=n_iter,
+                                 reg_covar=reg)
+    assert np.allclose(pi, ref.weights_, atol=1e-10)
+    assert np.allclose(mu, ref.means_, atol=1e-10)
+    assert np.allclose(cov, ref.covariances_, atol=1e-12)
+
+
+def test_weighted_mean_shift_matches_sklearn_flat_kernel_on_replicated_data():
+    rng = np.random.default_rng(3)
+    centers = np.array([[0, 0, 0], [0.2, 0, 0], [0, 0.2, 0.05]])
+    x = np.vstack([rng.normal(c, 0.01, (50, 3)) for c in centers])
+    counts = rng.integers(1, 4, size=len(x))
+    bw = 0.05
+    ref = MeanShift(bandwidth=bw, seeds=x[::5]).fit(np.repeat(x, counts, axis=0))
+    modes, _ = weighted_mean_shift(x, counts.astype(float), x[::5], bw, kernel="flat",
+                                   max_iter=100, tol=1e-6)
+    assert len(modes) == len(ref.cluster_centers_) == 3
+    for m in ref.cluster_centers_:
+        assert np.min(np.linalg.norm(modes - m, axis=1)) < 1e-4
+
+
+def test_gaussian_mean_shift_climbs_to_the_weighted_mode():
+    # Particles on a regular 5 mm lattice (so the kernel density has no sampling bumps).
+    g = np.arange(-0.1, 0.1001, 0.005)
+    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    target = np.array([0.03, -0.02, 0.01])
+    w = np.exp(-np.sum((x - target) ** 2, axis=1) / (2 * 0.02 ** 2))
+    modes, dens = weighted_mean_shift(x, w, np.zeros((1, 3)), 0.01, max_iter=200, tol=1e-5)
+    # The weighted KDE of a Gaussian weight profile is a Gaussian with the same centre.
+    assert np.linalg.norm(modes[0] - target) < 0.001
+
+
+def test_belief_gmm_finds_every_hypothesis_and_the_edge_tail():
+    rng = np.random.default_rng(5)
+    corners = np.array([[0.25, 0.35, 0.03], [-0.25, 0.35, 0.03], [0.25, -0.35, 0.03]])
+    x = np.vstack([rng.normal(c, 0.003, (300, 3)) for c in corners])
+    w = np.concatenate([np.full(300, 0.5), np.full(300, 0.3), np.full(300, 0.2)])
+    pi, mu, cov = fit_belief_gmm(x, w, 0.03)
+    assert len(pi) == 3
+    assert np.allclose(pi, [0.5, 0.3, 0.2], atol=0.01)
+    assert np.allclose(mu, corners, atol=0.001)
+    # Covariance: sample covariance + floor^2 (2 mm).
+    assert np.allclose(np.sqrt(cov[0].diagonal()), np.sqrt(0.003 ** 2 + 0.002 ** 2), rtol=0.15)
+    # A long thin tail along an edge far from the main mode is represented, not folded in.
+    tail = np.column_stack([rng.uniform(-0.2, 0.2, 400), np.full(400, -0.348),
+                            np.full(400, 0.03)])
+    x2 = np.vstack([rng.normal(corners[0], 0.003, (600, 3)), tail])
+    w2 = np.concatenate([np.full(600, 0.9 / 600), np.full(400, 0.1 / 400)])
+    pi2, mu2, _ = fit_belief_gmm(x2, w2, 0.03, n_seeds=8)
+    near_tail = np.abs(mu2[:, 1] + 0.348) < 0.01
+    assert near_tail.any() and np.isclose(pi2[near_tail].sum(), 0.1, atol=0.02)
+    assert np.allclose(mu2[0], corners[0], atol=0.001)

@@ -1,0 +1,104 @@
+"""Reconstruction of demonstrations into training triples (contract 2) and the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from blindsearch.belief.reconstruct import TRIPLE_COLUMNS, reconstruct_dataset, reconstruct_episode
+from blindsearch.belief.scripted import scripted_dataset, scripted_episode
+from blindsearch.cli import main
+from blindsearch.errors import BadInput
+from blindsearch.scene import Scene
+
+INT_COLS = ("episode_index", "frame_index", "n_modes")
+BOOL_COLS = ("resampled", "reinit", "moving")
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return Scene.default()
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset(tmp_path_factory):
+    path = tmp_path_factory.mktemp("belief") / "ds"
+    return scripted_dataset(path, 3, seed=5, fps=25.0, speed=(0.15, 0.2))
+
+
+def test_episode_rows_columns_and_directions(scene):
+    rng = np.random.default_rng(0)
+    frames, meta = scripted_episode(scene, rng, fps=50.0, speed=0.15, region="above")
+    frames.loc[5:7, "valid"] = False  # an occlusion
+    frames.loc[5:7, ["x", "y", "z"]] = np.nan
+    df = reconstruct_episode(frames, scene, np.random.default_rng(1),
+                             init=scene.start_region("above"), episode_index=4,
+                             n_particles=500)
+    assert list(df.columns) == list(TRIPLE_COLUMNS)
+    assert len(df) == len(frames) - 3
+    assert not np.isin(df["frame_index"], [5, 6, 7]).any()
+    for c in INT_COLS:
+        assert df[c].dtype == np.int64
+    for c in BOOL_COLS:
+        assert df[c].dtype == bool
+    assert (df["episode_index"] == 4).all()
+    mv = df["moving"].to_numpy()
+    d = df[["dx", "dy", "dz"]].to_numpy()
+    assert np.allclose(np.linalg.norm(d[mv], axis=1), 1.0)
+    assert np.isnan(d[~mv]).all()
+    # The scripted pause at the corner is still but filtered.
+    assert (~mv).sum() >= 5
+    pos = df[["x", "y", "z"]].to_numpy()
+    assert np.allclose(df["err"], np.linalg.norm(df[["bx", "by", "bz"]].to_numpy() - pos,
+                                                 axis=1))
+    assert np.allclose(df[["s_corner", "s_edge", "s_surface", "s_air"]].sum(axis=1), 1.0)
+    assert (df["U"] == df["H_upper"]).all() and (df["H_lower"] <= df["H_upper"]).all()
+    # Direction = where the hand goes next (forward difference over the window).
+    i = int(np.flatnonzero(mv)[10])
+    nxt = pos[i + 2] - pos[i]
+    assert np.dot(d[i], nxt / np.linalg.norm(nxt)) > 0.99
+    assert df["err"].iloc[-1] < 0.03
+
+
+def test_bad_frames_are_bad_input(scene):
+    frames = pd.DataFrame({"t": [0.0, 0.1, 0.2], "x": [0.0, np.nan, 0.0], "y": 0.0,
+                           "z": 0.1, "valid": True})
+    with pytest.raises(BadInput, match="frame 1"):
+        reconstruct_episode(frames, scene, 0, n_particles=50)
+    frames = pd.DataFrame({"t": [0.0, 0.0], "x": 0.0, "y": 0.0, "z": 0.1})
+    with pytest.raises(BadInput, match="timestamps"):
+        reconstruct_episode(frames, scene, 0, n_particles=50)
+
+
+def test_dataset_reconstruction_is_seeded_and_worker_independent(tiny_dataset, tmp_path):
+    a = reconstruct_dataset(tiny_dataset, tmp_path / "a.parquet", n_particles=200, seed=3,
+                            workers=1)
+    b = reconstruct_dataset(tiny_dataset, tmp_path / "b.parquet", n_particles=200, seed=3,
+                            workers=2)
+    pd.testing.assert_frame_equal(a, b)
+    back = pd.read_parquet(tmp_path / "a.parquet")
+    pd.testing.assert_frame_equal(back, a)
+    assert sorted(back["episode_index"].unique()) == [0, 1, 2]
+    cfg = json.loads((tmp_path / "a.parquet.config.json").read_text())
+    assert cfg["seed"] == 3 and cfg["params"]["n_particles"] == 200
+    assert cfg["stats"]["rows"] == len(a)
+    c = reconstruct_dataset(tiny_dataset, tmp_path / "c.parquet", n_particles=200, seed=4,
+                            workers=1)
+    assert not np.allclose(a["bx"], c["bx"])
+
+
+def test_cli(tiny_dataset, tmp_path, capsys):
+    out = tmp_path / "t.parquet"
+    assert main(["belief", str(tiny_dataset), "--out", str(out), "--particles", "100",
+                 "--workers", "1", "--seed", "1"]) == 0
+    assert out.is_file() and (tmp_path / "t.parquet.config.json").is_file()
+    assert main(["belief", str(tmp_path / "missing"), "--out", str(tmp_path / "x.parquet")]
+                ) == 2
+    assert main(["belief", str(tiny_dataset), "--out", str(tmp_path / "y.parquet"),
+                 "--particles", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "missing" in err and "--particles" in err
+    assert not (tmp_path / "x.parquet").exists() and not (tmp_path / "y.parquet").exists()
