@@ -105,7 +105,8 @@ def render_dataset(data: Any, out: str | Path, frame: int | None = None) -> Path
     b = data.belief
     if b is not None:
         ok = np.all(np.isfinite(b.x_hat), axis=1)
-        ax.plot(b.x_hat[ok, 0], b.x_hat[ok, 1], b.x_hat[ok, 2], color=_rgb(BELIEF_RGB), lw=0.8)
+        ax.scatter(b.x_hat[ok, 0], b.x_hat[ok, 1], b.x_hat[ok, 2], color=_rgb(BELIEF_RGB, 0.35),
+                   s=2, depthshade=False)
         j = int(np.searchsorted(b.frames, data.frames[k]))
         j = min(j, len(b.frames) - 1)
         ax.scatter(*b.x_hat[j], color=_rgb(BELIEF_RGB), s=40, depthshade=False)
@@ -127,7 +128,7 @@ def render_dataset(data: Any, out: str | Path, frame: int | None = None) -> Path
         ax2.set_ylabel("entropy (nats)", fontsize=7)
         if "ess" in b.columns:
             ax3 = ax2.twinx()
-            ax3.plot(b.t, b.columns["ess"], color=(0.24, 0.7, 0.35), lw=0.8, label="ESS")
+            ax3.plot(b.t, b.columns["ess"], color=(0.24, 0.7, 0.35, 0.5), lw=0.6, label="ESS")
             ax3.set_ylabel("ESS", fontsize=7)
             ax3.tick_params(labelsize=6)
         ax2.set_title("belief", fontsize=8)
