@@ -10,7 +10,7 @@ from blindsearch.ingest.dataset import EpisodeRecord, write_dataset
 from blindsearch.scene import Scene
 from blindsearch.viz.blueprints import dataset_blueprint
 from blindsearch.viz.dataset_view import load_episode, record_dataset
-from blindsearch.viz.recording import read_summary
+from blindsearch.viz.recording import read_index, read_summary
 from blindsearch.viz.scene import scene_entities
 
 try:
@@ -77,6 +77,15 @@ def test_dataset_view_without_belief(dataset, tmp_path, rerun_cli):
         assert s.static_rows.get("/" + ent) == 1, ent
     assert s.rows["/world/hand"] == n_valid
     assert s.timelines["/world/hand"] == {"frame", "time"}
+    # The timelines carry the dataset's frame indices and timestamps (seconds).
+    from blindsearch.ingest.dataset import read_dataset
+
+    ep = read_dataset(dataset).episode(1)
+    ok = ep["valid"].to_numpy()
+    np.testing.assert_array_equal(read_index(out, "/world/hand", "frame"),
+                                  ep["frame_index"].to_numpy()[ok])
+    np.testing.assert_allclose(read_index(out, "/world/hand", "time"), ep["t"].to_numpy()[ok],
+                               atol=1e-9)
     for f in ("corner", "edge", "surface", "air"):
         assert s.rows[f"/plots/sensation/{f}"] == n_valid
     assert s.rows["/plots/hand/speed"] == n_valid

@@ -10,7 +10,7 @@ import pytest
 
 from blindsearch.scene import Scene
 from blindsearch.viz.blueprints import rollout_blueprint
-from blindsearch.viz.recording import read_summary
+from blindsearch.viz.recording import read_index, read_summary
 from blindsearch.viz.rollout_view import policy_modes, read_rollouts, record_rollout
 
 try:
@@ -116,9 +116,15 @@ def test_rollout_recording(rollout_dir, tmp_path, rerun_cli):
                 "/world/policy/command", "/plots/sensation/surface"):
         assert s.rows[ent] == N, ent
         assert s.timelines[ent] == {"frame", "time"}, ent
-    # 8 recorded clouds, every 2nd kept -> 4 rows of 50 particles.
+    t = np.arange(N) / 100.0
+    np.testing.assert_allclose(read_index(out, "/world/arm/link3", "time"), t, atol=1e-9)
+    np.testing.assert_array_equal(read_index(out, "/plots/contact/force", "frame"),
+                                  np.arange(N))
+    # 8 recorded clouds, every 2nd kept -> 4 rows of 50 particles, at the clouds' own times.
     assert s.rows["/world/belief/particles"] == 4
     assert s.instances[("/world/belief/particles", "Points3D:positions")] == 200
+    np.testing.assert_allclose(read_index(out, "/world/belief/particles", "time"),
+                               np.arange(0, N, 10) / 100.0, atol=1e-9)
     # Arm: one pose per step for each moving body, static geoms below them.
     for body in ("link1", "link7", "probe"):
         assert s.rows[f"/world/arm/{body}"] == N

@@ -147,3 +147,23 @@ def read_summary(path: str | Path) -> RrdSummary:
                       {k: frozenset(v) for k, v in components.items()},
                       dict(instances),
                       len(reader.blueprints()))
+
+
+def read_index(path: str | Path, entity: str, timeline: str) -> np.ndarray:
+    """The values of ``timeline`` over the temporal rows of ``entity`` in a ``.rrd`` file, sorted.
+
+    ``duration`` timelines come back in seconds (float), ``sequence`` ones as int64.
+    """
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+
+    parts = []
+    for ch in RrdReader(str(path)).stream().to_chunks():
+        if ch.entity_path != entity or ch.is_static or timeline not in ch.timeline_names:
+            continue
+        col = ch.to_record_batch().column(timeline)
+        if pa.types.is_duration(col.type):
+            parts.append(col.cast(pa.int64()).to_numpy(zero_copy_only=False) * 1e-9)
+        else:
+            parts.append(col.to_numpy(zero_copy_only=False).astype(np.int64))
+    return np.sort(np.concatenate(parts)) if parts else np.zeros(0)
