@@ -156,16 +156,17 @@ def bench_batch(model: PolicyModel, label: str, n: int = 100_000) -> None:
           f"{'PASS' if ratio >= 3 and diff <= 1e-9 * max(scale, 1) else 'FAIL'})\n")
 
 
-def bench_fit(n: int, k_max: int, workers: int) -> None:
+def bench_fit(n: int, k_max: int, workers: int, patience: int) -> None:
     from blindsearch.models import fit_policy
     from blindsearch.models.testing import synthetic_triples
 
     df = synthetic_triples(n, np.random.default_rng(0))
     print(f"## 3. Full fit: {n:,} synthetic triples, 5 segments, K = 1..{k_max} each, "
-          f"{workers} workers")
+          f"{workers} workers, patience {patience or 'off (whole range)'}")
     before = loadavg()
     t0, c0 = time.perf_counter(), time.process_time()
-    model, report = fit_policy(df, k_min=1, k_max=k_max, workers=workers, seed=0)
+    model, report = fit_policy(df, k_min=1, k_max=k_max, workers=workers, seed=0,
+                               patience=patience)
     wall = time.perf_counter() - t0
     main_cpu = time.process_time() - c0
     s = report.seconds
@@ -173,6 +174,8 @@ def bench_fit(n: int, k_max: int, workers: int) -> None:
     print(f"K per segment {report.k_per_segment}; total K {report.total_k}; "
           f"log-likelihood/triple {report.log_likelihood_init:.4f} (init) -> "
           f"{report.log_likelihood_final:.4f} (final, {report.final_n_iter} EM iterations)")
+    print("largest K fitted per segment: "
+          f"{ {x.name: x.k_values[-1] for x in report.segments} }")
     print("| stage | wall s |")
     print("| --- | ---: |")
     print(f"| BIC sweep ({sum(len(x.k_values) for x in report.segments)} fits) | "
@@ -191,6 +194,7 @@ def main() -> None:
     ap.add_argument("--fit-triples", type=int, default=20_000)
     ap.add_argument("--k-max", type=int, default=40)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--patience", type=int, default=10, help="0: sweep the whole K range")
     args = ap.parse_args()
     print(f"cores: {os.cpu_count()}; numpy {np.__version__}; BLAS pinned to 1 thread\n")
     with threadpool_limits(1):
@@ -199,7 +203,7 @@ def main() -> None:
             bench_single(model, label)
             bench_batch(model, label)
         if not args.skip_fit:
-            bench_fit(args.fit_triples, args.k_max, args.workers)
+            bench_fit(args.fit_triples, args.k_max, args.workers, args.patience)
 
 
 if __name__ == "__main__":

@@ -92,6 +92,19 @@ def test_u_scaling_default_is_the_training_range_and_recorded(fitted, clustered)
     assert p["k_per_segment"] == TRUE_K
 
 
+def test_patience_stops_the_sweep_past_a_clear_minimum():
+    df, _ = clustered_triples({"air": 2, "table+x": 1}, 150, np.random.default_rng(6))
+    _, short = fit_policy(df, k_values=range(1, 21), patience=3, workers=1, n_restarts_chosen=1)
+    _, full = fit_policy(df, k_values=range(1, 9), patience=0, workers=1, n_restarts_chosen=1)
+    for s in short.segments:
+        # Waves of 4 K values: it stops after the first wave with >= 3 K past the best.
+        assert s.stopped_at is not None and s.stopped_at < 20
+        assert s.k_values == list(range(1, s.stopped_at + 1))
+        assert s.k_values[-1] - s.chosen_k >= 3
+    assert short.k_per_segment == full.k_per_segment == {"air": 2, "table+x": 1}
+    assert all(s.stopped_at is None and s.k_values == list(range(1, 9)) for s in full.segments)
+
+
 def test_same_seed_same_model_whatever_the_worker_count():
     df = synthetic_triples(1500, np.random.default_rng(5))
     a, _ = fit_policy(df, k_values=[1, 2, 3], workers=1, seed=11)

@@ -45,6 +45,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--k-min", type=int, default=1, help="smallest K per segment (default 1)")
     p.add_argument("--k-max", type=int, default=40, help="largest K per segment (default 40)")
     p.add_argument("--k-step", type=int, default=1, help="K step of the sweep (default 1)")
+    p.add_argument("--patience", type=int, default=10,
+                   help="stop a segment's sweep this many K past its best BIC "
+                        "(0: sweep the whole range; default 10)")
     p.add_argument("--n-init", type=int, default=1,
                    help="k-means initialisations per EM fit (default 1)")
     p.add_argument("--restarts", type=int, default=3,
@@ -119,6 +122,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
                  "final_max_iter"):
         if getattr(args, name) < 1:
             raise BadInput("must be >= 1", None, f"option --{name.replace('_', '-')}")
+    if args.patience < 0:
+        raise BadInput("must be >= 0", None, "option --patience")
     if args.k_max < args.k_min:
         raise BadInput("--k-max is below --k-min", None, "option --k-max")
     try:
@@ -131,14 +136,14 @@ def cmd_fit(args: argparse.Namespace) -> int:
     model, report = fit_policy(
         triples, u_feature=args.u_feature, u_bounds=args.u_bounds,
         segmentation=args.segmentation, k_values=k_values, n_init=args.n_init,
-        n_restarts_chosen=args.restarts,
+        n_restarts_chosen=args.restarts, patience=args.patience,
         max_iter=args.max_iter, final_max_iter=args.final_max_iter, seed=args.seed,
         workers=workers, scene_name=scene_name, source=str(path),
         provenance={"triples_file": str(path.resolve()), "triples_sha256": _sha256(path)})
     config = {
         "command": "fit", "triples": str(path.resolve()), "out": str(args.out),
         "seed": args.seed, "workers": workers, "k_values": k_values, "n_init": args.n_init,
-        "restarts": args.restarts,
+        "restarts": args.restarts, "patience": args.patience,
         "u_feature": args.u_feature, "u_bounds": list(report.u_bounds),
         "u_bounds_source": "given" if args.u_bounds else "training data min/max",
         "segmentation": args.segmentation, "max_iter": args.max_iter,

@@ -7,7 +7,8 @@ The recipe of the paper (section V-B) and ``method.md`` section 5:
    ``s_air > 0.5``) vs on it, and on-table triples by the dominant horizontal direction of
    motion (+x, -x, +y, -y): 5 segments.
 2. In each segment, sweep K over a range with scikit-learn's ``GaussianMixture`` (full
-   covariances), keep the whole BIC curve and pick the K of least BIC; then refit that K
+   covariances; in waves of increasing K, stopping ``patience`` K values past a clear
+   minimum), keep the whole BIC curve and pick the K of least BIC; then refit that K
    from ``n_restarts_chosen`` independent seeds and keep the most likely. The
    (segment, K) fits are independent tasks run in worker processes with BLAS pinned
    to one thread (:func:`blindsearch.parallel.map_tasks`), heaviest first.
@@ -47,6 +48,7 @@ import numpy as np
 from blindsearch.errors import BadInput
 from blindsearch.models.mixture import GaussianMixture
 from blindsearch.models.model import DIMS, U_FEATURES, PolicyModel
+from blindsearch.parallel import resolve_workers
 
 DIRECTION_COLUMNS = ("dx", "dy", "dz")
 BELIEF_COLUMNS = ("bx", "by", "bz")
@@ -108,6 +110,7 @@ class SegmentFit:
     log_likelihood: list[float]  # mean per triple, standardised units, per K
     chosen_k: int
     at_upper_bound: bool  # BIC was still falling at the largest K tried
+    stopped_at: int | None = None  # largest K fitted when patience ended the sweep early
 
 
 @dataclass
@@ -248,7 +251,8 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
                k_max: int = 40, k_values: Sequence[int] | None = None, n_init: int = 1,
                n_restarts_chosen: int = 3, max_iter: int = 100, tol: float = 1e-3,
                reg_covar: float = 1e-6, final_max_iter: int = 100, final_tol: float = 1e-3,
-               min_segment_size: int = 50, seed: int = 0, workers: int | None = 1,
+               patience: int | None = 10, min_segment_size: int = 50, seed: int = 0,
+               workers: int | None = 1,
                scene_name: str = "", source: str | None = None,
                provenance: dict[str, Any] | None = None) -> tuple[PolicyModel, FitReport]:
     """Fit the policy GMM to training triples (contract-2 columns).
@@ -278,6 +282,10 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
     reg_covar : float
         Added to covariance diagonals, in standardised units.
     final_max_iter, final_tol : EM limits of the final joint fit.
+    patience : int or None
+        Stop a segment's sweep once this many K values past its best BIC have not
+        improved on it (None or 0: always sweep the whole range). Recorded per segment
+        in ``stopped_at``.
     min_segment_size : int
         Segments with fewer usable triples get no sweep (their triples still enter the
         final EM); reported in ``skipped_segments``.
@@ -324,16 +332,31 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
     if not swept:
         raise BadInput(f"too few triples to fit: no segment has {min_segment_size} or more "
                        f"({dict((n, int(r.size)) for n, r in seg_rows.items())})", source)
-    tasks, keys = [], []
-    for si, n in enumerate(swept):
-        Zs = Z[seg_rows[n]]
-        for k in ks:
-            if k <= Zs.shape[0]:
-                tasks.append((Zs, k, n_init, max_iter, tol, reg_covar, _task_seed(seed, si, k)))
-                keys.append((n, k))
-    # Heaviest first (EM cost grows with K x segment size) so the pool ends together.
+    # The sweep runs in waves of increasing K (every segment's next `wave` values at once,
+    # so the pool stays busy); a segment stops once `patience` K values past its best BIC
+    # have not improved on it. The largest K are the most expensive fits, and past a
+    # clear minimum the BIC penalty only grows.
+    todo = {n: [k for k in ks if k <= seg_rows[n].size] for n in swept}
+    by_key: dict[tuple[str, int], dict] = {}
+    stopped_early: dict[str, int] = {}
+    wave = max(4, -(-2 * resolve_workers(workers) // len(swept)))
     t0 = time.perf_counter()
-    by_key = _run(tasks, keys, workers, "BIC sweep")
+    while any(todo.values()):
+        tasks, keys = [], []
+        for si, n in enumerate(swept):
+            batch, todo[n] = todo[n][:wave], todo[n][wave:]
+            for k in batch:
+                tasks.append((Z[seg_rows[n]], k, n_init, max_iter, tol, reg_covar,
+                              _task_seed(seed, si, k)))
+                keys.append((n, k))
+        by_key.update(_run(tasks, keys, workers, "BIC sweep"))
+        if patience:
+            for n in swept:
+                done = [k for k in ks if (n, k) in by_key]
+                bics = [by_key[(n, k)]["bic"] for k in done]
+                if todo[n] and len(done) - 1 - int(np.argmin(bics)) >= patience:
+                    stopped_early[n] = done[-1]
+                    todo[n] = []
     t_sweep = time.perf_counter() - t0
 
     chosen = {}
@@ -367,7 +390,8 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
             name=n, n=int(seg_rows[n].size), k_values=[r["k"] for r in rs], bic=bic,
             log_likelihood=[best["log_likelihood"] if r["k"] == best["k"] else
                             r["log_likelihood"] for r in rs], chosen_k=best["k"],
-            at_upper_bound=i_best == len(rs) - 1 and len(rs) > 1))
+            at_upper_bound=i_best == len(rs) - 1 and len(rs) > 1,
+            stopped_at=stopped_early.get(n)))
         share = seg_rows[n].size / n_used
         parts.append((best["weights"] * share, best["means"], best["covariances"]))
     w0 = np.concatenate([p[0] for p in parts])
@@ -410,7 +434,7 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
         "data_sha256": data_hash(X), "n_triples": int(X.shape[0]), "seed": int(seed),
         "software_version": __version__, "segmentation": seg_name,
         "k_per_segment": {s.name: s.chosen_k for s in segments},
-        "options": {"k_values": ks, "n_init": n_init,
+        "options": {"k_values": ks, "n_init": n_init, "patience": patience,
                     "n_restarts_chosen": n_restarts_chosen, "max_iter": max_iter, "tol": tol,
                     "reg_covar": reg_covar, "final_max_iter": final_max_iter,
                     "final_tol": final_tol, "min_segment_size": min_segment_size},
