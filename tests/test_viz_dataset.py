@@ -183,9 +183,10 @@ def test_belief_replay_is_the_triples_run(dataset, tmp_path, rerun_cli):
     np.testing.assert_array_equal(mixes.lengths, rows["n_modes"].to_numpy())
     n = len(rows)
     assert len(parts) == (n + 2) // 3 and np.all(parts.lengths == 40)
-    # Weights renormalised per step over the kept particles.
+    # Weights renormalised per step over the kept particles (float32).
     o = parts.offsets
-    np.testing.assert_allclose(np.add.reduceat(parts.weights, o[:-1]), 1.0)
+    np.testing.assert_allclose(np.add.reduceat(parts.weights.astype(float), o[:-1]), 1.0,
+                               rtol=1e-5)  # stored as float32
 
     out = tmp_path / "replay.rrd"
     record_dataset(dataset, out, episode=ep, triples=triples, particles_every=3,

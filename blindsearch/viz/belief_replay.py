@@ -109,7 +109,9 @@ def replay_episode(frames: pd.DataFrame, scene: Scene, triples: str | Path, epis
     x_hat = np.empty((n, 3))
     gw, gm, gc, glen = [], [], [], np.zeros(n, np.int64)
     pp, pw, pf = [], [], []
-    for i in range(n):
+    from blindsearch.progress import progress
+
+    for i in progress(range(n), total=n, desc=f"belief replay, episode {episode}"):
         # The same sequence of calls as blindsearch.belief.reconstruct.reconstruct_episode.
         if i == 0:
             s = tracker.step(np.zeros(3), sens[0], noise_std=0.0)
@@ -124,7 +126,8 @@ def replay_episode(frames: pd.DataFrame, scene: Scene, triples: str | Path, epis
         if keep_parts and i % every == 0:
             w = np.asarray(tracker.weights, float)[sel]
             pp.append(np.asarray(tracker.particles, np.float32)[sel])
-            pw.append(w / max(w.sum(), 1e-300))
+            # float32 halves the memory of a long episode; colours need no more.
+            pw.append((w / max(w.sum(), 1e-300)).astype(np.float32))
             pf.append(i)
     mixes = PackedMixtures(fidx, t, glen,
                            np.concatenate(gw) if n else np.zeros(0),
