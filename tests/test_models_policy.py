@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from blindsearch.models import (
     DirectionConsistentGMR,
@@ -229,3 +231,29 @@ def test_deterministic_given_the_generator_and_reset():
         DirectionConsistentGMR(m)
     with pytest.raises(ValueError, match="non-finite"):
         a.direction(np.array([np.nan, 0, 0]), 0.5)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), k=st.integers(1, 6),
+       far=st.sampled_from([0.0, 1.0, 50.0]), raw_u=st.floats(-1e3, 1e3))
+def test_outputs_are_always_finite_unit_vectors(seed, k, far, raw_u):
+    # Any model, belief (also far outside the data) and heading: a finite unit direction.
+    rng = np.random.default_rng(seed)
+    mu = np.column_stack([rng.normal(size=(k, 3)), rng.uniform(-0.2, 0.2, (k, 3)),
+                          rng.uniform(0, 1, k)])
+    a = rng.normal(size=(k, 7, 7)) * 0.05
+    m = PolicyModel(GaussianMixture(rng.dirichlet(np.ones(k)), mu,
+                                    a @ a.transpose(0, 2, 1) + 1e-4 * np.eye(7)),
+                    u_bounds=(-13.0, -1.0))
+    x = rng.normal(size=3) * far
+    pols = [DirectionConsistentGMR(m, rng=np.random.default_rng(seed)), PlainGMR(m),
+            SampledGMR(m, rng=np.random.default_rng(seed))]
+    for pol in pols:
+        h = None
+        for _ in range(3):
+            d = pol.direction(x, raw_u, h)
+            assert np.all(np.isfinite(d)) and np.linalg.norm(d) == pytest.approx(1.0)
+            h = d
+    plain = pols[1]
+    e = m.gmm.regress([3, 4, 5, 6], m.inputs(x, raw_u))
+    np.testing.assert_allclose(plain.direction(x, raw_u), e / np.linalg.norm(e), atol=1e-12)
