@@ -100,10 +100,13 @@ def _synthesise(scene: Any, settings: DemoSettings, seed: int, workers: int | No
 
 def run_demo(out: str | Path, *, reference_model: str | Path | None = None, seed: int = 0,
              quick: bool = False, workers: int | None = 0, arm: str | None = None,
-             runs_per_region: int | None = None, log: Any = None) -> Any:
+             runs_per_region: int | None = None, settings: DemoSettings | None = None,
+             log: Any = None) -> Any:
     """Run the demo pipeline into ``out``; returns the summary table (a DataFrame).
 
-    ``log`` is a callable for progress lines (default: print to stderr).
+    ``settings`` overrides the stage sizes (default :class:`DemoSettings`, or
+    :meth:`DemoSettings.quick` with ``quick``); ``log`` is a callable for progress lines
+    (default: print to stderr).
     """
     import pandas as pd
 
@@ -115,7 +118,8 @@ def run_demo(out: str | Path, *, reference_model: str | Path | None = None, seed
     from blindsearch.scene import Scene
 
     say = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
-    settings = DemoSettings.quick() if quick else DemoSettings()
+    if settings is None:
+        settings = DemoSettings.quick() if quick else DemoSettings()
     if runs_per_region is not None:
         if runs_per_region < 1:
             raise BadInput("--runs-per-region must be at least 1")

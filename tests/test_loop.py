@@ -86,6 +86,7 @@ def test_greedy_with_a_perfect_belief_reaches_the_goal_from_a_known_start():
     straight = np.linalg.norm(SCENE.goal_center - start) - 0.02
     assert r.path_length < 1.1 * np.linalg.norm(SCENE.goal_center - start)
     assert r.path_length > straight
+    assert r.trajectory["err"].max() < 0.01  # the belief stayed on the truth all the way
     assert r.summary["end_place"] == "goal"
 
 

@@ -198,7 +198,8 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
                 filter_noise: float | None = None, heading: str = "measured",
                 tracker_params: dict[str, Any] | None = None,
                 arm_params: dict[str, Any] | None = None, record_particles: int = 0,
-                particles_every: int = 10, tracker: Any = None) -> EpisodeResult:
+                particles_every: int = 10, uniform_rate: float | None = 0.1,
+                tracker: Any = None) -> EpisodeResult:
     """Run one closed-loop search.
 
     Parameters
@@ -232,6 +233,13 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
         Direction-consistency reference (see the module docstring).
     tracker_params, arm_params : dict, optional
         Extra keyword arguments for the tracker and the arm.
+    uniform_rate : float or None
+        Fraction of the particles re-drawn uniformly over the workspace *per second*
+        (the recovery particles of method.md section 2). The filter re-draws a fraction
+        per step, so the per-step fraction is ``uniform_rate * belief_every /
+        control_rate``: 0.1/s is the 1 % per step of a 10 Hz reconstruction, which keeps
+        the robot's belief (and so its U) diffusing in the air at the rate the policy saw
+        in training. None = the tracker's default per step.
     record_particles : int
         Keep that many particles (evenly spaced indices) every ``particles_every`` belief
         steps for viewers (0 = none).
@@ -260,6 +268,8 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
         # belief step's real duration for its diffusion term, unless told otherwise.
         tp = {"motion": ROBOT_MOTION, "dt": belief_every / control_rate,
               **(tracker_params or {})}
+        if uniform_rate is not None and "uniform_fraction" not in tp:
+            tp["uniform_fraction"] = min(0.5, uniform_rate * belief_every / control_rate)
         tracker = BeliefTracker(scene, n_particles=n_particles, rng=r_filter, init=init_obj,
                                 **tp)
     controller.reset(r_ctrl)
