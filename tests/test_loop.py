@@ -83,7 +83,8 @@ def test_greedy_with_a_perfect_belief_reaches_the_goal_from_a_known_start():
                     n_particles=200, time_budget=30.0)
     assert r.reached
     # straight-ish: the path is at most 10 % longer than the straight line to the block
-    straight = np.linalg.norm(SCENE.goal_center - start) - 0.02
+    # it cannot get there in less than the distance to the block's contact shell
+    straight = float(SCENE.goal.signed_distance(start[None])[0]) - SCENE.contact_distance
     assert r.path_length < 1.1 * np.linalg.norm(SCENE.goal_center - start)
     assert r.path_length > straight
     assert r.trajectory["err"].max() < 0.01  # the belief stayed on the truth all the way
