@@ -161,3 +161,18 @@ def test_short_loop_on_the_wam():
     assert r.reached
     assert np.all(np.isfinite(r.trajectory[[f"q{i}" for i in range(7)]].to_numpy()))
     assert r.trajectory["contact_force"].max() < 50.0
+
+
+def test_failure_reasons():
+    from blindsearch.control.loop import failure_reason
+
+    base = {"reached": False, "lost": False, "stuck": False}
+    assert failure_reason({**base, "reached": True}) is None
+    assert failure_reason({**base, "lost": True, "stuck": True}) == "belief lost"
+    assert failure_reason({**base, "stuck": True}) == "stuck"
+    assert failure_reason(base) == "wandering"
+    # a budget-limited run in the air has a reason and a place
+    c = make_controller("greedy", scene=SCENE)
+    r = run_episode(c, SCENE, [0.0, 0.0, 0.2], np.random.default_rng(4), init="perfect",
+                    n_particles=60, time_budget=0.5)
+    assert r.summary["failure"] == "wandering" and r.summary["end_place"] == "air"

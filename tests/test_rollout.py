@@ -78,3 +78,17 @@ def test_cli_rollout_runs_and_rejects_bad_input(tmp_path, capsys):
     assert main(["rollout", str(tmp_path / "nope"), "--out", str(tmp_path / "z")]) == 2
     for name in ("x", "y", "z"):
         assert not (tmp_path / name).exists()
+
+
+def test_failure_breakdown_counts_failed_runs_only():
+    from blindsearch.control.rollout import failure_breakdown
+
+    df = pd.DataFrame({"reached": [True, False, False, False],
+                       "start_region": ["a", "a", "a", "b"],
+                       "failure": [None, "stuck", "stuck", "belief lost"],
+                       "end_place": ["goal", "edge", "edge", "off-table"],
+                       "lost_place": [None, None, None, "edge"]})
+    fb = failure_breakdown(df)
+    assert fb["runs"].sum() == 3
+    row = fb[(fb["start_region"] == "a") & (fb["failure"] == "stuck")]
+    assert int(row["runs"].iloc[0]) == 2 and row["end_place"].iloc[0] == "edge"

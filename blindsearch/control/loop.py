@@ -441,10 +441,38 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
         "wall_time": wall,
         "timing": timing,
     }
+    summary_out["failure"] = failure_reason(summary_out)
+    summary_out["lost_place"] = _lost_place(scene, traj)
     particles = None
     if record_particles and p_t:
         particles = {"t": np.asarray(p_t), "particles": np.stack(p_x), "weights": np.stack(p_w)}
     return EpisodeResult(bool(reached), path_length, duration, traj, summary_out, particles)
+
+
+def failure_reason(summary: dict[str, Any]) -> str | None:
+    """Why a run failed, from its summary: None (reached), "belief lost" (final |x̂ - x|
+    above 3 cm), "stuck" (belief fine, the tip barely moved over the last 5 s) or
+    "wandering" (belief fine, moving, but not to the goal within the budget)."""
+    if summary["reached"]:
+        return None
+    if summary["lost"]:
+        return "belief lost"
+    return "stuck" if summary["stuck"] else "wandering"
+
+
+def _lost_place(scene: Scene, traj: pd.DataFrame, good: float = 0.02, bad: float = 0.03
+                ) -> str | None:
+    """Where the belief was first lost: the place of the tip at the first step whose error
+    exceeded ``bad`` after having been below ``good`` (None if that never happened)."""
+    err = traj["err"].to_numpy()
+    ok = np.flatnonzero(err < good)
+    if not len(ok):
+        return None
+    after = np.flatnonzero(err[ok[0]:] > bad)
+    if not len(after):
+        return None
+    r = traj.iloc[ok[0] + after[0]]
+    return classify_place(scene, np.array([r["x"], r["y"], r["z"]]))
 
 
 def _first_time(traj: pd.DataFrame, mask: np.ndarray) -> float | None:

@@ -165,6 +165,18 @@ def aggregate(summary: pd.DataFrame, by: tuple[str, ...] = ("controller",)) -> p
     return pd.DataFrame(rows)
 
 
+def failure_breakdown(summary: pd.DataFrame) -> pd.DataFrame:
+    """Failed runs counted by (start region, why, where the tip ended, where the belief
+    was first lost): the failure analysis of a rollout."""
+    failed = summary[~summary["reached"].astype(bool)]
+    cols = [c for c in ("start_region", "failure", "end_place", "lost_place")
+            if c in failed.columns]
+    if failed.empty:
+        return pd.DataFrame(columns=[*cols, "runs"])
+    return (failed.fillna({"lost_place": "-"}).groupby(cols, dropna=False).size()
+            .rename("runs").reset_index())
+
+
 def run_rollouts(model: Any, controller: str, runs: int, out: str | Path, *,
                  scene: Scene | None = None, start_region: str | None = None,
                  start: Any = None, teleport: dict[str, Any] | None = None, seed: int = 0,
