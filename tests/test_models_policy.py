@@ -257,3 +257,13 @@ def test_outputs_are_always_finite_unit_vectors(seed, k, far, raw_u):
     plain = pols[1]
     e = m.gmm.regress([3, 4, 5, 6], m.inputs(x, raw_u))
     np.testing.assert_allclose(plain.direction(x, raw_u), e / np.linalg.norm(e), atol=1e-12)
+
+
+def test_a_first_heading_nobody_agrees_with_is_a_first_choice_not_a_switch():
+    m = model_from([(1.0, [1, 0, 0, 0, 0, 0, 0.5])])
+    pol = DirectionConsistentGMR(m, rng=np.random.default_rng(0))
+    d = pol.direction(np.zeros(3), 0.5, np.array([-1.0, 0, 0]))
+    np.testing.assert_allclose(d, [1, 0, 0], atol=1e-12)
+    assert pol.n_switches == 0 and pol.last_switched
+    d = pol.direction(np.zeros(3), 0.5, np.array([0.0, -1.0, 0]))  # now it is one
+    assert pol.n_switches == 1

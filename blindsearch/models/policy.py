@@ -193,7 +193,8 @@ class DirectionConsistentGMR(_Base):
     last_weights : (K,) the normalised alpha of the last step (what produced the output)
     last_conditional_weights : (K,) the conditional pi_k(x̂, U) of the last step
     followed : int, the component with the largest alpha at the last step
-    n_switches : int, mode switches since :meth:`reset` (the first choice is not one)
+    n_switches : int, mode switches since :meth:`reset` (the first choice is not one, even
+        when a heading was given on the first step and no component agreed with it)
     last_switched : bool, whether the last step switched (or made the first choice)
     """
 
@@ -266,7 +267,8 @@ class DirectionConsistentGMR(_Base):
                 c = m @ ref
                 c /= norms
                 switched = True
-                self.n_switches += 1
+                if self._last is not None:  # re-choosing on the very first step is no switch
+                    self.n_switches += 1
         np.minimum(c, 1.0, out=c)
         np.maximum(c, -1.0, out=c)
         alpha = np.arccos(c)
