@@ -92,6 +92,7 @@ class Style:
     confidence: float = 0.7            # belief mass near x̂ that counts as "localised"
     confidence_radius: float = 0.05    # ... within this radius
     confidence_near: float = 0.4       # confidence enough to leave the edge near the goal
+    prone_confidence_factor: float = 0.85  # risk-prone: feels localised sooner
     leave_distance: float = 0.11       # risk-averse: leave the edge this close to the goal
     rim_inset: float = 0.003           # aim this far inside the rim when following it
     landing_inset: float = 0.10        # aim this far inside the rim when landing
@@ -271,8 +272,12 @@ class Demonstrator:
         min_in = float(inward.min())
         over_table = min_in > -0.005
         # Localisation with hysteresis: a clear drop of confidence means lost again.
-        # A corner is where a blind searcher becomes sure: "localised" needs one.
-        if b.confidence >= st.confidence and self._corner_seen:
+        # A corner is where a careful searcher becomes sure: "localised" needs one, unless
+        # the searcher is risk-prone (then a confident belief is enough; a shot that fails
+        # turns it careful for the rest of the trial).
+        prone = st.risk == "prone" and not self._force_averse
+        need = st.confidence * (st.prone_confidence_factor if prone else 1.0)
+        if b.confidence >= need and (self._corner_seen or prone):
             self._localised = True
         elif b.confidence < 0.5 * st.confidence:
             self._localised = False
@@ -439,10 +444,20 @@ class Demonstrator:
         return p + normal_in * st.rim_inset
 
     def _choose_direction(self, s_here: float) -> int:
-        """Shorter way round to the goal's rim point; the preferred turn near a tie."""
+        """Which way to follow the rim.
+
+        Localised, or risk-averse: the shorter way round to the goal's rim point. A
+        risk-prone searcher not yet localised seeks the nearest corner instead (it only
+        needs to localise, then it cuts across). Within ``turn_margin`` of a tie: the
+        subject's preferred turn.
+        """
         rim, st = self.rim, self.style
-        ccw = rim.along(s_here, self.s_goal, +1)
-        cw = rim.along(s_here, self.s_goal, -1)
+        if st.risk == "prone" and not self._force_averse and not self._localised:
+            ccw = rim.along(s_here, rim.s_corner[rim.next_corner(s_here, +1)], +1)
+            cw = rim.along(s_here, rim.s_corner[rim.next_corner(s_here, -1)], -1)
+        else:
+            ccw = rim.along(s_here, self.s_goal, +1)
+            cw = rim.along(s_here, self.s_goal, -1)
         pref = +1 if st.turn == "ccw" else -1
         if abs(ccw - cw) < st.turn_margin:
             return pref

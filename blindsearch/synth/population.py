@@ -111,11 +111,13 @@ def draw_trial_style(subject: SubjectParams, rng: np.random.Generator,
         return float(v * np.exp(rng.normal(0.0, rel)))
 
     o = s.odometry
+    # Risk-prone searchers are impatient: half the corner pauses and hesitations.
+    calm = 0.5 if risk == "prone" else 1.0
     return replace(
-        s, risk=risk, turn=turn,
+        s, risk=risk, turn=turn, hesitate_rate=s.hesitate_rate * calm,
         speed_air=s.speed_air * k, speed_surface=s.speed_surface * k,
         speed_edge=s.speed_edge * k, speed_goal=s.speed_goal * k,
-        corner_pause=jitter(s.corner_pause), hesitate_time=jitter(s.hesitate_time),
+        corner_pause=jitter(s.corner_pause) * calm, hesitate_time=jitter(s.hesitate_time),
         odometry=replace(o, scale=o.scale + float(rng.normal(0.0, 0.01)),
                          yaw=o.yaw + float(rng.normal(0.0, 0.01))),
     )
