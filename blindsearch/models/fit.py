@@ -339,7 +339,8 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
     todo = {n: [k for k in ks if k <= seg_rows[n].size] for n in swept}
     by_key: dict[tuple[str, int], dict] = {}
     stopped_early: dict[str, int] = {}
-    wave = max(4, -(-2 * resolve_workers(workers) // len(swept)))
+    # (Without patience there is nothing to wait for: one wave, no synchronisation.)
+    wave = max(4, -(-2 * resolve_workers(workers) // len(swept))) if patience else len(ks)
     t0 = time.perf_counter()
     while any(todo.values()):
         tasks, keys = [], []
