@@ -8,20 +8,36 @@ import os
 import pandas as pd
 import pytest
 
-from blindsearch.demo import DEMO_CONTROLLERS, DemoSettings, format_table, run_demo
+from blindsearch.demo import (
+    DEMO_CONTROLLERS,
+    DemoSettings,
+    format_outputs,
+    format_table,
+    run_demo,
+)
+from blindsearch.viz.recording import read_summary
+
+try:
+    from viz_helpers import assert_verified, rerun_cli  # noqa: F401
+except ImportError:  # tests/ as a package
+    from tests.viz_helpers import assert_verified, rerun_cli  # noqa: F401
 
 REF = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "reference-models",
                    "chambrier2013", "model_full")
 
 
-def test_demo_pipeline_tiny(tmp_path):
+def test_demo_pipeline_tiny(tmp_path, rerun_cli, capfd):
     tiny = DemoSettings(subjects=2, trials=2, particles=60, k_max=3, runs_per_region=1,
-                        time_budget=1.5, belief_every=4)
+                        time_budget=1.5, belief_every=4, record_particles=40)
     ref = REF if os.path.isdir(REF) else None
     lines: list[str] = []
     out = tmp_path / "demo"
     table = run_demo(out, settings=tiny, workers=1, arm="point", reference_model=ref,
                      seed=3, log=lines.append)
+    # Not a terminal (pytest captures stderr): no progress bar, and the progress lines went
+    # to the given log, so nothing reached stderr at all.
+    err = capfd.readouterr().err
+    assert "\r" not in err and "it/s" not in err, err[-500:]
     expected = list(DEMO_CONTROLLERS) + (["gmr (authors' model)"] if ref else [])
     assert list(table["controller"]) == expected
     assert (table["runs"] == 4).all()  # one run per start region
@@ -37,9 +53,70 @@ def test_demo_pipeline_tiny(tmp_path):
     assert cfg["policy_components"] >= 1
     text = format_table(table)
     assert all(c in text for c in DEMO_CONTROLLERS)
-    assert any(line.startswith("[4/4]") for line in lines)
+    assert [line[:5] for line in lines if line.startswith("[")] == \
+        ["[1/5]", "[2/5]", "[3/5]", "[4/5]", "[5/5]"]
     # nothing half-written beside the output
     assert [p.name for p in tmp_path.iterdir()] == ["demo"]
+
+    # The recordings: one per view, listed in config.json, the table and the summary.
+    dirs = list(DEMO_CONTROLLERS) + (["gmr-reference"] if ref else [])
+    expected_rrd = ["viz/dataset.rrd", "viz/model.rrd"] + [f"viz/rollout_{d}.rrd" for d in dirs]
+    assert cfg["recordings"] == expected_rrd == table.attrs["recordings"]
+    assert list(table["recording"]) == expected_rrd[2:]
+    assert all(r in text for r in expected_rrd[2:])
+    listing = format_outputs(out, cfg["recordings"], 1.0)
+    for r in expected_rrd:
+        assert f"rerun {out / r}" in listing
+        assert (out / r).is_file() and (out / r).with_suffix(".png").is_file(), r
+    assert sorted(p.name for p in (out / "viz").iterdir()) == sorted(
+        n for r in expected_rrd for n in (r[4:], r[4:-4] + ".png"))
+
+    # Read back: the dataset view of episode 0 with its belief re-run ...
+    length = int(pd.read_parquet(out / "dataset" / "meta" / "episodes.parquet")
+                 .set_index("episode_index").loc[0, "length"])
+    s = read_summary(out / "viz" / "dataset.rrd")
+    for ent in ("/world/hand", "/world/belief/x_hat", "/world/belief/particles",
+                "/world/belief/gmm", "/plots/belief/entropy/U"):
+        assert s.rows[ent] == length, ent
+    assert {"/world/scene/table", "/world/scene/goal"} <= s.entities
+    # ... the model view ...
+    s = read_summary(out / "viz" / "model.rrd")
+    assert {"/world/model/components", "/world/model/modes"} <= s.entities
+    # ... and run 0 of each controller, with the particles the rollout kept and the modes of
+    # the model that run used (none for the controllers without a policy).
+    for d in dirs:
+        tr = pd.read_parquet(out / "rollouts" / d / "run_000" / "trajectory.parquet")
+        s = read_summary(out / "viz" / f"rollout_{d}.rrd")
+        assert s.rows["/world/tip"] == s.rows["/plots/belief/entropy/U"] == len(tr), d
+        clouds = s.rows["/world/belief/particles"]
+        assert clouds >= 1
+        assert s.instances[("/world/belief/particles", "Points3D:positions")] == 40 * clouds
+        assert ("/world/policy/modes" in s.entities) == (d not in ("greedy", "infogain")), d
+    for r in expected_rrd:
+        assert_verified(rerun_cli, out / r)
+
+
+def test_demo_no_recordings_flag(monkeypatch, tmp_path, capsys):
+    """``--no-recordings`` reaches run_demo; the listing then says there are none."""
+    import blindsearch.demo as demo
+    from blindsearch.cli import main
+
+    seen = {}
+
+    def fake(out, **kw):
+        seen.update(kw)
+        t = pd.DataFrame([{"controller": "gmr", "runs": 1, "success": 1.0,
+                           "median_path_m": 1.0, "median_time_s": 2.0, "wall_s": 3.0}])
+        t.attrs["recordings"] = []
+        return t
+
+    monkeypatch.setattr(demo, "run_demo", fake)
+    assert main(["demo", "--out", str(tmp_path / "d"), "--no-recordings"]) == 0
+    assert seen["recordings"] is False
+    printed = capsys.readouterr().out
+    assert "--no-recordings" in printed and "rerun " not in printed
+    assert main(["demo", "--out", str(tmp_path / "d")]) == 0
+    assert seen["recordings"] is True
 
 
 def test_demo_rejects_a_bad_reference_folder(tmp_path):
