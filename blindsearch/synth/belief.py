@@ -36,6 +36,14 @@ probability proportional to a broad kernel (``reset_radius``) of the current bel
 a small floor. With 300 particles this keeps the belief from being lost after the
 thin-edge and corner contacts that a small filter otherwise misses; the remaining
 particles keep the history (odometry, start volume) that breaks the table's symmetry.
+
+Two more departures from the reconstruction's filter, both "a person's" answers: the
+demonstrator's filter re-draws no particles uniformly over the workspace (a person does
+not suddenly consider being anywhere in the room; the re-drawn particles kept a lost
+belief uniform over the air, and the hand descended beside the table for ever), and
+after a total degeneracy it re-seeds near its last believed position
+(:meth:`OwnBelief._reseed`) instead of uniformly. Being blocked in the air (the arm's
+reach) is an observation too: :meth:`OwnBelief.at_reach_limit`.
 """
 
 from __future__ import annotations
@@ -106,9 +114,15 @@ class OwnBelief:
         self.reset_radius = float(reset_radius)
         self._pools: dict[int, np.ndarray] | None = None
         self.n_resets = 0
+        self.n_reseeds = 0
         self._last_feature = -1
         self.rng = rng
-        fp = dict(filter_params or {})
+        # No uniform re-draws over the workspace by default: a person does not suddenly
+        # consider being anywhere in the room, and the re-drawn particles would keep a
+        # lost belief uniform over the air (x̂ anywhere, the hand descending forever).
+        # Recovery comes from sensor resetting and from re-seeding after a total
+        # degeneracy (both near the last belief) instead.
+        fp = {"uniform_fraction": 0.0, **dict(filter_params or {})}
         if backend == "filter":
             self._pf = ParticleFilter(scene, n_particles, rng, init=init, **fp)
             self._tracker = None
@@ -134,15 +148,13 @@ class OwnBelief:
         the goal block is felt), summarise."""
         d = np.asarray(odometry, dtype=float)
         z = np.asarray(sensation, dtype=float)
+        self._pf.predict(d, self.motion_noise)
+        self._sensor_reset(z)
+        self._pf.update(z)
+        if self._pf.reinit and self._x_hat is not None:
+            self._reseed(self._x_hat + d, z)
         if self._tracker is not None:
-            self._tracker.filter.predict(d, self.motion_noise)
-            self._sensor_reset(z)
-            self._tracker.filter.update(z)
             self._tracker._summary = self._tracker._summarise()
-        else:
-            self._pf.predict(d, self.motion_noise)
-            self._sensor_reset(z)
-            self._pf.update(z)
         if not touched:
             self._goal_not_felt()
         self.state = self._summarise(d)
@@ -198,6 +210,58 @@ class OwnBelief:
         new = pool[self.rng.choice(len(pool), size=m, p=pw)]
         pf.reset(np.vstack([keep, new]))
         self.n_resets += 1
+
+    def _reseed(self, ref: np.ndarray, z: np.ndarray) -> None:
+        """After a total degeneracy, start again near where the demonstrator thought it was.
+
+        The filter's own answer to "nobody explains this sensation" is a uniform belief
+        over the workspace: right for a robot that knows nothing, wrong for a person who
+        just pushed the hand 5 cm down into where the table should be and felt nothing.
+        They conclude "I am somewhere near there, where this is felt" (beside the table,
+        below its top). Every particle is redrawn from the pool of the felt feature,
+        with probability proportional to a kernel of radius ``reset_radius`` around
+        ``ref`` (the last x̂ moved by the odometry) plus a small floor.
+        """
+        pool = self._pool(int(np.argmax(z)))
+        if len(pool) == 0:
+            return
+        d2 = np.sum((pool - ref) ** 2, axis=1)
+        pw = np.exp(-0.5 * d2 / self.reset_radius ** 2)
+        pw = pw + 1e-3 * pw.max() + 1e-300
+        pw /= pw.sum()
+        self._pf.reset(pool[self.rng.choice(len(pool), size=len(self._pf.weights), p=pw)])
+        self.n_reseeds += 1
+
+    def at_reach_limit(self, push: np.ndarray, width: float = 0.02) -> OwnBeliefState:
+        """Weigh by "the hand cannot go further along ``push``": it is at the workspace's
+        boundary (the arm's reach) on the side ``push`` points to, within about ``width``.
+
+        Importance resampling (systematic) with likelihood ``exp(-d^2 / 2 width^2)`` plus
+        a small floor, ``d`` the particle's distance to the nearest boundary face that
+        ``push`` points into; then summarised again.
+        """
+        pf = self._pf
+        x, w = pf.particles, pf.weights
+        u = np.asarray(push, dtype=float)
+        lo, hi = self.scene.workspace.lo, self.scene.workspace.hi
+        n_u = float(np.linalg.norm(u))
+        d = np.full(len(x), np.inf)
+        for a in range(3):
+            if u[a] < -0.3 * n_u:
+                d = np.minimum(d, x[:, a] - lo[a])
+            elif u[a] > 0.3 * n_u:
+                d = np.minimum(d, hi[a] - x[:, a])
+        if not np.isfinite(d).any():
+            return self.state
+        lik = np.exp(-0.5 * (np.where(np.isfinite(d), d, 10.0) / width) ** 2) + 1e-3
+        w2 = w * lik
+        c = np.cumsum(w2)
+        n = len(w2)
+        u01 = (self.rng.random() + np.arange(n)) / n
+        idx = np.minimum(np.searchsorted(c, u01 * c[-1]), n - 1)
+        pf.reset(x[idx].copy())
+        self.state = self._summarise(np.zeros(3))
+        return self.state
 
     def _goal_not_felt(self) -> None:
         """Weigh by "the goal block is not felt": positions touching it lose their weight.

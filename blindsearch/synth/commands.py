@@ -77,6 +77,11 @@ def synthesize(out: str | Path, *, scene: Any = None, subjects: int = 15, trials
         scene = Scene.load(scene)
     if subjects < 1 or trials < 1:
         raise BadInput("--subjects and --trials must be at least 1")
+    from blindsearch.ingest.files import _check_out
+
+    # Before the simulation: a wrong --out must not cost a minute first, and must never
+    # replace someone's directory.
+    _check_out(Path(out), "config.json", "a blindsearch dataset")
     params = ProtocolParams(subjects=int(subjects), trials=int(trials),
                             belief_backend=belief_backend)
     repl: dict[str, Any] = {}

@@ -40,9 +40,17 @@ Strategies (per-step labels, :data:`STRATEGIES`):
     believed goal.
 ``recover``
     The belief says the hand is off the table (slid over the rim, overshot a corner, or
-    below the top beside the table): back up and onto the table; also when a straight
-    shot to the goal ran far past where the goal should have been (the demonstrator then
-    re-localises on an edge, risk-averse for the rest of the trial).
+    below the top beside the table): straight up while believed below the top beside
+    the table, then over the rim and onto it; out from under the table first when
+    believed under it. (``descend`` from beside the table likewise approaches above
+    the top's height and only goes down once believed over the table.) A straight shot
+    to the goal that ran far past where the goal should have been makes the
+    demonstrator re-localise on an edge, risk-averse for the rest of the trial.
+
+Being blocked in the air (pushing, no sensed motion: the arm's reach) is not a reflex
+either: it is an observation, "I am at the limit of my reach in that direction", that
+re-weighs the belief (:meth:`~blindsearch.synth.belief.OwnBelief.at_reach_limit`); the
+next actions follow from the new belief.
 
 Speed varies per subject, per trial (the style) and slowly within a trial (an
 Ornstein-Uhlenbeck factor); a small white tremor is added to every command.
@@ -238,7 +246,7 @@ class Demonstrator:
         self._last_cmd = np.zeros(3)
         self._cm = np.zeros(4)
         self._blocked_steps = 0
-        self._blocked_left = 0
+        self.n_blocked = 0
         self.n_steps = 0
 
     # ------------------------------------------------------------------ decisions
@@ -252,7 +260,7 @@ class Demonstrator:
         self.n_steps += 1
         if obs.touched:
             return Action(np.zeros(3), "to_goal", b.x_hat, b.confidence, b.spread)
-        self._track_blocked(obs)
+        b = self._track_blocked(obs, b)
         self._cm = self._corner_mass()
         label, v = self._decide(b)
         st = self.style
@@ -289,24 +297,29 @@ class Demonstrator:
             self._hesitate_left -= 1
             return "hesitate", np.zeros(3)
 
-        # Blocked without touching anything (the arm's reach, felt as no motion while
-        # pushing): lift for a moment. Proprioception, not touch, so it is rare.
-        if self._blocked_left > 0:
-            self._blocked_left -= 1
-            return "recover", np.array([0.0, 0.0, st.speed_air])
         # Off the table by belief: below the top (slid down a side), or beyond the rim.
+        if x[2] < top - 0.015 and over_table:
+            # Believed under the table: out from under it first (towards the nearest
+            # side), never up into its underside.
+            k = int(np.argmin(inward))
+            normal = np.array([[0, -1], [1, 0], [0, 1], [-1, 0]][k], dtype=float)
+            return "recover", np.array([*(normal * st.speed_surface), 0.0])
         if x[2] < top - 0.015 or (not over_table and x[2] < top + 0.02):
             target = np.array([*np.clip(x[:2], [rim.x0 + 0.01, rim.y0 + 0.01],
                                         [rim.x1 - 0.01, rim.y1 - 0.01]), top + 0.015])
             v = _unit(target - x) * st.speed_surface
-            if x[2] < top + 0.005:  # first up, then in: the side of the table is in the way
-                v = np.array([0.3 * v[0], 0.3 * v[1], st.speed_surface])
+            if x[2] < top + 0.005:  # straight up first: the side of the table is in the way
+                v = np.array([0.0, 0.0, st.speed_surface])
             return "recover", v
-        # In the air by belief: land on the table.
+        # In the air by belief: land on the table. From beside it, approach above the
+        # top's height first, then go down once above the table (people reach over the
+        # table and then lower the hand; a diagonal descent from beside it passes the
+        # rim below the top when the belief is a little off).
         if x[2] > top + 0.015:
             land = np.clip(x[:2], [rim.x0 + st.landing_inset, rim.y0 + st.landing_inset],
                            [rim.x1 - st.landing_inset, rim.y1 - st.landing_inset])
-            target = np.array([*land, top - 0.01])
+            z_to = top - 0.01 if over_table else max(top + 0.04, x[2] - 0.03)
+            target = np.array([*land, z_to])
             return "descend", _unit(target - x) * st.speed_air
 
         # A light push down, firmer when believed above the top. Never a lift here: a
@@ -407,17 +420,23 @@ class Demonstrator:
         v = normal * st.speed_surface
         return "seek_edge", np.array([v[0], v[1], 0.0]) + press
 
-    def _track_blocked(self, obs: Observation) -> None:
-        """Count steps where a clear push in the air produced almost no sensed motion."""
+    def _track_blocked(self, obs: Observation, b: OwnBeliefState) -> OwnBeliefState:
+        """Count steps where a clear push in the air produced almost no sensed motion; after
+        half a second of it, weigh the belief by "at the reach limit"; the belief state."""
         want = float(np.linalg.norm(self._last_cmd)) * self.dt
         got = float(np.linalg.norm(obs.odometry))
         if obs.sensation[3] > 0.5 and want > 0.003 and got < 0.2 * want:
             self._blocked_steps += 1
         else:
             self._blocked_steps = 0
-        if self._blocked_steps >= int(round(1.0 / self.dt)):
+        if self._blocked_steps >= max(2, int(round(0.5 / self.dt))):
+            # The arm's reach, felt as no motion while pushing: the demonstrator concludes
+            # it is at the limit of its reach in that direction. This goes into the belief
+            # (never straight into an action: the policy only sees the belief).
             self._blocked_steps = 0
-            self._blocked_left = int(round(1.0 / self.dt))
+            b = self.belief.at_reach_limit(self._last_cmd)
+            self.n_blocked += 1
+        return b
 
     def _corner_mass(self) -> np.ndarray:
         """(4,) belief mass near each table corner (within ``corner_zone``, at table height)."""
@@ -425,11 +444,8 @@ class Demonstrator:
         w = self.belief.weights
         zone = self.style.corner_zone
         top_ok = np.abs(x[:, 2] - self.rim.top) < 0.015
-        out = np.empty(4)
-        for k, c in enumerate(self.rim.corners):
-            near = np.all(np.abs(x[:, :2] - c) < zone, axis=1) & top_ok
-            out[k] = w[near].sum()
-        return out
+        near = np.all(np.abs(x[None, :, :2] - self.rim.corners[:, None]) < zone, axis=2)
+        return (near & top_ok[None]).astype(float) @ w
 
     def _corner_target(self, k: int, direction: int) -> np.ndarray:
         """A point ``corner_overshoot`` past corner ``k`` along the travel direction, on the

@@ -14,8 +14,8 @@ recorded every ``sim_rate / fps`` steps (default ``fps`` = 10 Hz: every step). A
 frame holds the true (tracked) position, the demonstrator's believed position after
 sensing there, and the strategy of the action it then took. The paper's 150
 demonstrations gave about 20,000 triples (~130 per trial), so its motion-capture stream
-(~100 Hz) was decimated to a few Hz; the default protocol here gives about 29,000 frames
-at 10 Hz (``fps=5`` gives about 14,500, the same trajectories decimated).
+(~100 Hz) was decimated to a few Hz; the default protocol here gives about 22,000 frames
+at 10 Hz (``fps=5`` gives about 11,000, the same trajectories decimated).
 
 Each episode is an independent task (:func:`blindsearch.parallel.map_tasks`) seeded from
 ``(seed, episode index)`` only, so the result does not depend on the number of workers.
