@@ -1,11 +1,14 @@
 """Weighted EM for a full-covariance Gaussian mixture in 3-D (our own; scikit-learn's
 ``GaussianMixture`` takes no sample weights).
 
-Vectorised: the E-step's quadratic forms ``(x - mu_k)^T P_k (x - mu_k)`` for every
+Vectorised: the E-step's log-densities ``log pi_k + log N(x_i | mu_k, Sigma_k)`` for every
 particle and component are one (N, 10) x (10, K) matrix product over the monomials
-(x_a x_b, x_a, 1); inverses and determinants are closed-form 3x3 (:mod:`linalg3`). The
-M-step matches scikit-learn's (``reg_covar`` added to the diagonal), so with integer
-weights it reproduces ``GaussianMixture`` fitted on the replicated data.
+(x_a x_b, x_a, 1), the normaliser folded into the constant monomial's coefficient; the
+M-step's sufficient statistics (sum r, sum r x, sum r x x^T) are one (K, N) x (N, 10)
+product with the same monomials. Inverses and determinants are closed-form 3x3
+(:mod:`linalg3`). The M-step matches scikit-learn's (``reg_covar`` added to the
+diagonal), so with integer weights it reproduces ``GaussianMixture`` fitted on the
+replicated data.
 """
 
 from __future__ import annotations
@@ -31,9 +34,9 @@ def _monomials(x: np.ndarray) -> np.ndarray:
     return f
 
 
-def component_logpdf(x: np.ndarray, means: np.ndarray, covariances: np.ndarray,
-                     features: np.ndarray | None = None) -> np.ndarray:
-    """(N, K) log N(x_i | mu_k, Sigma_k)."""
+def _maha_coef(means: np.ndarray, covariances: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(10, K) coefficients with ``monomials(x) @ coef`` = squared Mahalanobis distances,
+    and the (K,) determinants."""
     prec, det = inv3(covariances)
     k = len(means)
     coef = np.empty((10, k))
@@ -41,15 +44,16 @@ def component_logpdf(x: np.ndarray, means: np.ndarray, covariances: np.ndarray,
     pm = np.einsum("kab,kb->ka", prec, means)
     coef[6:9] = -2.0 * pm.T
     coef[9] = np.einsum("ka,ka->k", pm, means)
+    return coef, det
+
+
+def component_logpdf(x: np.ndarray, means: np.ndarray, covariances: np.ndarray,
+                     features: np.ndarray | None = None) -> np.ndarray:
+    """(N, K) log N(x_i | mu_k, Sigma_k)."""
+    coef, det = _maha_coef(means, covariances)
     f = _monomials(x) if features is None else features
     maha = np.maximum(f @ coef, 0.0)
     return -0.5 * (3.0 * LOG_2PI + np.log(det)[None, :] + maha)
-
-
-def _logsumexp_rows(a: np.ndarray) -> np.ndarray:
-    m = np.max(a, axis=1, keepdims=True)
-    m = np.where(np.isfinite(m), m, 0.0)
-    return (m + np.log(np.sum(np.exp(a - m), axis=1, keepdims=True)))[:, 0]
 
 
 def weighted_em(x: np.ndarray, sample_weights: np.ndarray, weights: np.ndarray,
@@ -87,19 +91,31 @@ def weighted_em(x: np.ndarray, sample_weights: np.ndarray, weights: np.ndarray,
     mu = np.asarray(means, dtype=float) - center
     cov = np.asarray(covariances, dtype=float).copy()
     feats = _monomials(xc)
-    outer = xc[:, _IU[0]] * xc[:, _IU[1]]  # (N, 6) second-moment monomials
     eye = np.eye(3)
     prev = -np.inf
     ll = -np.inf
     for _ in range(max(n_iter, 0)):
-        logp = component_logpdf(xc, mu, cov, feats) + np.log(np.maximum(pi, 1e-300))[None, :]
-        lse = _logsumexp_rows(logp)
-        ll = float(w @ lse)
-        r = np.exp(logp - lse[:, None]) * w[:, None]  # (N, K), sums to w_i per row
-        nk = r.sum(axis=0) + 10.0 * np.finfo(float).eps
-        mu = (r.T @ xc) / nk[:, None]
+        # log pi_k + log N(x_i | k) = feats @ coef: -1/2 Mahalanobis, the normaliser and
+        # log pi_k go into the constant monomial's row.
+        coef, det = _maha_coef(mu, cov)
+        coef *= -0.5
+        coef[9] += np.log(np.maximum(pi, 1e-300)) - 0.5 * (3.0 * LOG_2PI + np.log(det))
+        e = feats @ coef
+        # Log-sum-exp and responsibilities from one in-place exp: r_ik = e_ik / sum_k e_ik.
+        m = np.max(e, axis=1, keepdims=True)
+        m[~np.isfinite(m)] = 0.0
+        e -= m
+        np.exp(e, out=e)
+        tot = e.sum(axis=1)
+        ll = float(w @ (m[:, 0] + np.log(tot)))
+        e *= (w / tot)[:, None]  # responsibilities times sample weights: rows sum to w_i
+        # Sufficient statistics in one product: feats' columns are x_a^2, 2 x_a x_b, x_a, 1.
+        st = e.T @ feats  # (K, 10)
+        nk = st[:, 9] + 10.0 * np.finfo(float).eps
+        mu = st[:, 6:9] / nk[:, None]
+        m6 = st[:, 0:6] / nk[:, None]
+        m6[:, 3:6] *= 0.5
         # Second moments minus mean outer products (centred data keeps this accurate).
-        m6 = (r.T @ outer) / nk[:, None]
         cov = np.empty((len(nk), 3, 3))
         cov[:, _IU[0], _IU[1]] = m6
         cov[:, _IU[1], _IU[0]] = m6

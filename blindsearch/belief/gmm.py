@@ -35,6 +35,16 @@ DEFAULT_COVARIANCE_FLOOR = 0.002
 """Smallest standard deviation (m) of a belief component, added in quadrature."""
 
 
+def _min_sq_dist(x: np.ndarray, modes: np.ndarray) -> np.ndarray:
+    """(N,) squared distance from each point to its nearest mode (one matrix product on
+    centred coordinates, instead of an (N, K, 3) difference array)."""
+    c = x.mean(axis=0)
+    xc, mc = x - c, modes - c
+    d2 = (np.einsum("ij,ij->i", xc, xc)[:, None] + np.einsum("ij,ij->i", mc, mc)[None, :]
+          - 2.0 * (xc @ mc.T))
+    return np.maximum(d2.min(axis=1), 0.0)
+
+
 def weighted_seeds(weights: np.ndarray, n: int) -> np.ndarray:
     """Indices of ``n`` particles picked in proportion to weight, deterministically."""
     cdf = np.cumsum(weights)
@@ -95,7 +105,7 @@ def fit_belief_gmm(particles: np.ndarray, weights: np.ndarray,
     if init_modes is not None and len(init_modes):
         seeds = np.concatenate([np.asarray(init_modes, dtype=float).reshape(-1, 3), seeds])
     modes, dens = weighted_mean_shift(x, w, seeds, bandwidth, max_iter=max_iter)
-    d2 = np.min(np.sum((x[:, None, :] - modes[None, :, :]) ** 2, axis=-1), axis=1)
+    d2 = _min_sq_dist(x, modes)
     far = d2 > (far_factor * bandwidth) ** 2
     if w[far].sum() > far_weight:
         wf = w * far

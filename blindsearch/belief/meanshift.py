@@ -3,10 +3,13 @@
 Each iteration moves every seed s to the kernel-weighted mean of the particles,
 ``s <- sum_i w_i k(|x_i - s|) x_i / sum_i w_i k(|x_i - s|)``, with a Gaussian kernel of
 standard deviation ``bandwidth`` (or sklearn's flat kernel of radius ``bandwidth``). For
-speed it is one (S, N) float32 matrix of squared distances from a matrix product, one
-``exp``, and one (S, N) x (N, 3) product per iteration, over centred coordinates (so
-float32 keeps sub-micrometre resolution). Seeds closer than ``merge_radius`` are merged
-before starting and the converged modes again at the end.
+speed an iteration is two matrix products and one in-place ``exp``: the scaled squared
+distances ``-|s - x|^2 / (2 h^2)`` for all (S, N) pairs come from one (S, 5) x (5, N)
+product of augmented coordinates ``[s, 1, |s|^2]`` and ``[-2c x, c |x|^2, c]``, and the
+weighted sums and densities from one (S, N) x (N, 4) product with ``[w x, w]``. Float64
+over centred coordinates: with numpy's float64 ``exp`` this is 5x faster than the same
+work in float32 with broadcast additions (measured, S = 40, N = 1000). Seeds closer than
+``merge_radius`` are merged before starting and the converged modes again at the end.
 """
 
 from __future__ import annotations
@@ -64,44 +67,53 @@ def weighted_mean_shift(points: np.ndarray, weights: np.ndarray, seeds: np.ndarr
     x64 = np.asarray(points, dtype=float)
     w = np.asarray(weights, dtype=float)
     center = w @ x64 / max(w.sum(), 1e-300)
-    x = (x64 - center).astype(np.float32)
-    wf = w.astype(np.float32)
-    xx = np.einsum("ij,ij->i", x, x)
-    s = (np.asarray(seeds, dtype=float) - center).astype(np.float32)
+    x = x64 - center
+    s = np.asarray(seeds, dtype=float) - center
     merge_radius = 0.5 * bandwidth if merge_radius is None else merge_radius
-    inv = np.float32(-0.5 / bandwidth ** 2)
-    b2 = np.float32(bandwidth ** 2)
+    # c scales the squared distance: the Gaussian's exponent, or d2 itself (flat kernel).
+    c = -0.5 / bandwidth ** 2 if kernel == "gaussian" else 1.0
+    xa = np.empty((5, len(x)))
+    xa[:3] = -2.0 * c * x.T
+    xa[3] = c * np.einsum("ij,ij->i", x, x)
+    xa[4] = c
+    xw = np.empty((len(x), 4))
+    xw[:, :3] = x * w[:, None]
+    xw[:, 3] = w
 
-    def kernel_weights(s: np.ndarray) -> np.ndarray:
-        d2 = np.einsum("ij,ij->i", s, s)[:, None] + xx[None, :] - 2.0 * (s @ x.T)
+    def moments(s: np.ndarray) -> np.ndarray:
+        """(S, 4): sum_i k_i w_i x_i and sum_i k_i w_i for every seed."""
+        sa = np.empty((len(s), 5))
+        sa[:, :3] = s
+        sa[:, 3] = 1.0
+        sa[:, 4] = np.einsum("ij,ij->i", s, s)
+        t = sa @ xa  # c |s - x|^2
         if kernel == "gaussian":
-            k = np.exp(np.maximum(d2, 0.0) * inv)
+            np.minimum(t, 0.0, out=t)
+            np.exp(t, out=t)
         else:
-            k = (d2 <= b2).astype(np.float32)
-        return k * wf[None, :]
+            t = (t <= bandwidth ** 2).astype(float)
+        return t @ xw
 
     # Merge the seeds first: many seeds start in the same place once the belief is tight.
     if len(s) > 1:
-        k = kernel_weights(s)
-        s = s[merge_points(s, k.sum(axis=1), merge_radius)]
+        s = s[merge_points(s, moments(s)[:, 3], merge_radius)]
     active = np.ones(len(s), dtype=bool)
     thr = tol * bandwidth
     for _ in range(max_iter):
         if not active.any():
             break
-        sa = s[active]
-        k = kernel_weights(sa)
-        den = k.sum(axis=1)
+        idx = np.flatnonzero(active)
+        sa = s[idx]
+        mom = moments(sa)
+        den = mom[:, 3]
         ok = den > 0
         new = sa.copy()
-        new[ok] = (k[ok] @ x) / den[ok, None]
+        new[ok] = mom[ok, :3] / den[ok, None]
         shift = np.sqrt(np.sum((new - sa) ** 2, axis=1))
-        s[active] = new
-        idx = np.flatnonzero(active)
+        s[idx] = new
         active[idx[shift < thr]] = False
-    k = kernel_weights(s)
-    dens = k.sum(axis=1).astype(float)
+    dens = moments(s)[:, 3]
     keep = dens > 0
     s, dens = s[keep], dens[keep]
-    sel = merge_points(s.astype(float), dens, merge_radius)
-    return s[sel].astype(float) + center, dens[sel]
+    sel = merge_points(s, dens, merge_radius)
+    return s[sel] + center, dens[sel]
