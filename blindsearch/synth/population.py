@@ -9,7 +9,7 @@ attitude than usual.
 
 Population defaults (choices of this project; the paper only reports that most people
 were risk-averse and some took the straight shot): 30 % of subjects risk-prone;
-turn preference ccw / cw 50 / 50; speeds lognormal around 8 cm/s (a slow, careful blind
+turn preference ccw / cw 50 / 50; speeds lognormal around 10 cm/s (a slow, careful blind
 reach); corner pauses 0.3 to 1.2 s; odometry gain errors of a few percent, heading errors
 of a few degrees and a drift of a few mm/s over a trial.
 """

@@ -123,7 +123,9 @@ def plot_trajectories(dataset: Any, out_png: str | Path, max_episodes: int | Non
     sc = ds.scene
     n = len(ds) if max_episodes is None else min(len(ds), max_episodes)
     idx = np.unique(np.linspace(0, len(ds) - 1, n).round().astype(int)) if n else []
-    fig, ax = plt.subplots(figsize=(5.5, 7.0))
+    ws = sc.workspace
+    # Equal aspect over the workspace seen from above: size the figure to it.
+    fig, ax = plt.subplots(figsize=(6.4, 6.4 * ws.size[0] / ws.size[1] + 0.9))
     t, g = sc.table, sc.goal
     # The paper's view: the demonstrator stands at -x, so x points up the page.
     ax.add_patch(Rectangle((t.lo[1], t.lo[0]), t.size[1], t.size[0], fill=False, lw=1.5,
@@ -136,7 +138,6 @@ def plot_trajectories(dataset: Any, out_png: str | Path, max_episodes: int | Non
         ax.plot(f["y"], f["x"], lw=0.8, color=cmap(k % 20),
                 ls="--" if risk == "prone" else "-", alpha=0.85)
         ax.plot(f["y"].iloc[0], f["x"].iloc[0], "o", ms=2.5, color=cmap(k % 20))
-    ws = sc.workspace
     ax.set_xlim(ws.hi[1], ws.lo[1])  # y to the left, as seen from the demonstrator
     ax.set_ylim(ws.lo[0], ws.hi[0])
     ax.set_aspect("equal")
