@@ -115,6 +115,7 @@ class OwnBelief:
         self._pools: dict[int, np.ndarray] | None = None
         self.n_resets = 0
         self.n_reseeds = 0
+        self.n_reach_limits = 0
         self._last_feature = -1
         self.rng = rng
         # No uniform re-draws over the workspace by default: a person does not suddenly
@@ -232,34 +233,38 @@ class OwnBelief:
         self._pf.reset(pool[self.rng.choice(len(pool), size=len(self._pf.weights), p=pw)])
         self.n_reseeds += 1
 
-    def at_reach_limit(self, push: np.ndarray, width: float = 0.02) -> OwnBeliefState:
-        """Weigh by "the hand cannot go further along ``push``": it is at the workspace's
-        boundary (the arm's reach) on the side ``push`` points to, within about ``width``.
+    def at_reach_limit(self, push: np.ndarray, width: float = 0.01) -> OwnBeliefState:
+        """Take in "the hand cannot go further along ``push``": it is at the workspace's
+        boundary (the arm's reach) on the side(s) ``push`` points to.
 
-        Importance resampling (systematic) with likelihood ``exp(-d^2 / 2 width^2)`` plus
-        a small floor, ``d`` the particle's distance to the nearest boundary face that
-        ``push`` points into; then summarised again.
+        Every particle's coordinate along a pushed axis is moved to within ``width`` of
+        that boundary (the other coordinates are kept: the person knows how far they
+        reach, not where they are along the limit); particles that land inside a solid
+        are replaced by copies of the feasible ones. Weights become equal (the
+        observation is decisive). Then summarised again. (Re-weighing the particles by
+        their distance to the boundary would do nothing when, as is typical when the
+        hand is lost, none is near it.)
         """
         pf = self._pf
-        x, w = pf.particles, pf.weights
+        x = pf.particles.copy()
         u = np.asarray(push, dtype=float)
         lo, hi = self.scene.workspace.lo, self.scene.workspace.hi
         n_u = float(np.linalg.norm(u))
-        d = np.full(len(x), np.inf)
+        moved = False
         for a in range(3):
             if u[a] < -0.3 * n_u:
-                d = np.minimum(d, x[:, a] - lo[a])
+                x[:, a] = lo[a] + self.rng.uniform(0.0, width, len(x))
+                moved = True
             elif u[a] > 0.3 * n_u:
-                d = np.minimum(d, hi[a] - x[:, a])
-        if not np.isfinite(d).any():
+                x[:, a] = hi[a] - self.rng.uniform(0.0, width, len(x))
+                moved = True
+        ok = self.scene.feasible(x)
+        if not moved or not ok.any():
             return self.state
-        lik = np.exp(-0.5 * (np.where(np.isfinite(d), d, 10.0) / width) ** 2) + 1e-3
-        w2 = w * lik
-        c = np.cumsum(w2)
-        n = len(w2)
-        u01 = (self.rng.random() + np.arange(n)) / n
-        idx = np.minimum(np.searchsorted(c, u01 * c[-1]), n - 1)
-        pf.reset(x[idx].copy())
+        if not ok.all():
+            x[~ok] = x[ok][self.rng.integers(0, int(ok.sum()), int((~ok).sum()))]
+        pf.reset(x)
+        self.n_reach_limits += 1
         self.state = self._summarise(np.zeros(3))
         return self.state
 

@@ -49,7 +49,7 @@ Strategies (per-step labels, :data:`STRATEGIES`):
 
 Being blocked in the air (pushing, no sensed motion: the arm's reach) is not a reflex
 either: it is an observation, "I am at the limit of my reach in that direction", that
-re-weighs the belief (:meth:`~blindsearch.synth.belief.OwnBelief.at_reach_limit`); the
+moves the belief to that limit (:meth:`~blindsearch.synth.belief.OwnBelief.at_reach_limit`); the
 next actions follow from the new belief.
 
 Speed varies per subject, per trial (the style) and slowly within a trial (an
