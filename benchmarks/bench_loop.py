@@ -5,15 +5,26 @@ over a 1 kHz simulation. For each belief rate (every 1, 2, 4 control periods) an
 controller, a few runs from each start region; reported:
 
 * the real-time factor = simulated seconds / wall seconds (the peer is the clock: >= 2x
-  is the issue's bar);
-* per control period, the wall time of physics (``arm.command``: impedance controller +
-  MuJoCo), controller (policy query + speed law), filter (``ParticleFilter.predict`` +
-  ``update``, with resampling and moves) and belief GMM (mean-shift + EM + entropy: the
-  rest of ``BeliefTracker.step``).
+  is the issue's bar), and the same on CPU seconds of this process (``time.process_time``:
+  on the shared, loaded machine the wall clock also counts the time other people's jobs
+  hold the core; the CPU time is what one dedicated core would take, so the verdict is
+  read on it, and the load average is printed beside it);
+* per control period, the CPU time of physics (``arm.command``: impedance controller +
+  MuJoCo), controller (``advance`` + ``velocity``: policy query + speed law), filter
+  (``ParticleFilter.predict`` + ``update``, with resampling and moves) and belief GMM
+  (mean-shift + EM + entropy: the rest of ``BeliefTracker.step``), each measured by
+  wrapping that call here; the rest is the loop's own bookkeeping.
+
+The tracker is built as ``run_episode`` builds it (robot motion model, recovery particles
+at 0.1 per second) and handed in so its filter can be timed.
 
 Usage::
 
     python benchmarks/bench_loop.py [--model DIR] [--seconds 20] [--runs-per-region 1]
+        [--belief-every 1,2,4] [--controllers gmr,greedy] [--profile OUT.prof]
+
+``--profile`` runs one gmr episode (front region, the first ``--belief-every`` rate) under
+cProfile instead and prints the 25 most expensive functions (cumulative and own time).
 
 ``--model`` is a policy model (``blindsearch fit`` output) or an authors' folder; default
 the authors' ``model_full`` from ``../shared`` when present (for the gmr controller's
@@ -32,6 +43,7 @@ from threadpoolctl import threadpool_limits
 
 from blindsearch.belief import ROBOT_MOTION, BeliefTracker
 from blindsearch.control import make_controller, run_episode
+from blindsearch.control.loop import make_arm
 from blindsearch.control.rollout import load_policy
 from blindsearch.scene import Scene
 
@@ -40,36 +52,66 @@ SHARED_MODEL = HERE.parent.parent / "shared" / "reference-models" / "chambrier20
 
 
 class Stopwatch:
+    """CPU seconds (``time.process_time``) spent inside the wrapped calls."""
+
     def __init__(self) -> None:
         self.t = 0.0
 
     def wrap(self, fn):
         def timed(*a, **k):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             try:
                 return fn(*a, **k)
             finally:
-                self.t += time.perf_counter() - t0
+                self.t += time.process_time() - t0
         return timed
+
+
+CONTROL_RATE = 100.0
+UNIFORM_RATE = 0.1  # run_episode's default recovery particles per second
 
 
 def one_run(controller, scene, region, seed, n, belief_every, seconds, arm):
     rng = np.random.default_rng(seed)
     r_tr = np.random.default_rng(seed + 1000)
     tracker = BeliefTracker(scene, n_particles=n, rng=r_tr, init=scene.start_region(region),
-                            motion=ROBOT_MOTION, dt=belief_every / 100.0)
-    filt = Stopwatch()
-    # time the filter's own steps inside the tracker; the rest of step() is the GMM
+                            motion=ROBOT_MOTION, dt=belief_every / CONTROL_RATE,
+                            uniform_fraction=min(0.5, UNIFORM_RATE * belief_every
+                                                 / CONTROL_RATE))
+    filt, belief, ctrl, phys = Stopwatch(), Stopwatch(), Stopwatch(), Stopwatch()
+    # the filter's own steps inside the tracker; the rest of step() is the GMM
     tracker.filter.predict = filt.wrap(tracker.filter.predict)
     tracker.filter.update = filt.wrap(tracker.filter.update)
-    t0 = time.perf_counter()
-    res = run_episode(controller, scene, region, rng, arm=arm, n_particles=n,
-                      time_budget=seconds, belief_every=belief_every, tracker=tracker)
-    wall = time.perf_counter() - t0
-    tm = res.summary["timing"]
-    return {"sim": res.duration, "wall": wall, "steps": res.summary["steps"],
-            "physics": tm["physics"], "controller": tm["controller"], "filter": filt.t,
-            "gmm": tm["belief"] - filt.t, "reached": res.reached}
+    tracker.step = belief.wrap(tracker.step)
+    controller.velocity = ctrl.wrap(controller.velocity)
+    if hasattr(controller, "advance"):
+        controller.advance = ctrl.wrap(controller.advance)
+    arm_obj = make_arm(arm, scene, CONTROL_RATE)  # the WAM draws no random numbers
+    arm_obj.command = phys.wrap(arm_obj.command)
+    t0, c0 = time.perf_counter(), time.process_time()
+    res = run_episode(controller, scene, region, rng, arm=arm_obj, n_particles=n,
+                      time_budget=seconds, belief_every=belief_every, tracker=tracker,
+                      control_rate=CONTROL_RATE)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {"sim": res.duration, "wall": wall, "cpu": cpu, "steps": res.summary["steps"],
+            "physics": phys.t, "controller": ctrl.t, "filter": filt.t,
+            "gmm": belief.t - filt.t, "reached": res.reached}
+
+
+def profile(model, scene, args) -> None:
+    import cProfile
+    import pstats
+
+    c = make_controller("gmr" if model is not None else "greedy", model=model, scene=scene)
+    with cProfile.Profile() as pr:
+        r = one_run(c, scene, scene.start_regions[0].name, 0, args.particles,
+                    int(args.belief_every.split(",")[0]), args.seconds, args.arm)
+    pr.dump_stats(args.profile)
+    print(f"# profile of one run: {r['sim']:.1f} s simulated, {r['cpu']:.1f} CPU s "
+          f"({r['steps']} periods)")
+    st = pstats.Stats(pr)
+    st.sort_stats("cumulative").print_stats(25)
+    st.sort_stats("tottime").print_stats(25)
 
 
 def main() -> None:
@@ -81,17 +123,28 @@ def main() -> None:
     ap.add_argument("--arm", default="wam")
     ap.add_argument("--belief-every", default="1,2,4")
     ap.add_argument("--controllers", default="gmr,greedy")
+    ap.add_argument("--profile", default=None, metavar="OUT.prof")
     args = ap.parse_args()
     scene = Scene.default()
     model_path = args.model or (str(SHARED_MODEL) if SHARED_MODEL.is_dir() else None)
     model = load_policy(model_path) if model_path else None
+    if args.profile:
+        with threadpool_limits(1):
+            profile(model, scene, args)
+        return
     print(f"# closed loop, {args.particles} particles, arm {args.arm}, one core "
           f"(os.cpu_count()={os.cpu_count()}), model {model_path} "
-          f"(K={getattr(model, 'n_components', '-')})")
-    print("| controller | belief rate | runs | sim s | wall s | real-time factor | "
-          "physics ms | controller ms | filter ms | belief GMM ms | per period ms |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          f"(K={getattr(model, 'n_components', '-')}), {args.seconds:g} s budget per run")
+    print(f"# load average at start: {_load()}")
+    print("| controller | belief rate | runs | sim s | wall s | CPU s | real-time x (wall) | "
+          "real-time x (CPU) | physics ms | controller ms | filter ms | belief GMM ms | "
+          "per period ms (CPU) | verdict (CPU >= 2x) | load avg |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     with threadpool_limits(1):
+        # One short untimed episode first: the first WAM reset imports scipy.optimize for
+        # its IK (about 1.5 s), which is start-up, not loop cost.
+        one_run(make_controller("greedy", scene=scene), scene, scene.start_regions[0].name,
+                0, args.particles, 2, 0.05, args.arm)
         for cname in args.controllers.split(","):
             if cname in ("gmr", "gmr-plain", "hybrid") and model is None:
                 continue
@@ -104,11 +157,21 @@ def main() -> None:
                                             be, args.seconds, args.arm))
                 tot = {k: sum(r[k] for r in rows) for k in rows[0] if k != "reached"}
                 per = 1000.0 / tot["steps"]
-                print(f"| {cname} | {100 / be:.0f} Hz | {len(rows)} | {tot['sim']:.1f} | "
-                      f"{tot['wall']:.1f} | {tot['sim'] / tot['wall']:.2f}x | "
+                rtf = tot["sim"] / tot["cpu"]
+                print(f"| {cname} | {CONTROL_RATE / be:.0f} Hz | {len(rows)} | "
+                      f"{tot['sim']:.1f} | {tot['wall']:.1f} | {tot['cpu']:.1f} | "
+                      f"{tot['sim'] / tot['wall']:.2f}x | {rtf:.2f}x | "
                       f"{tot['physics'] * per:.2f} | {tot['controller'] * per:.3f} | "
                       f"{tot['filter'] * per:.2f} | {tot['gmm'] * per:.2f} | "
-                      f"{tot['wall'] * per:.2f} |", flush=True)
+                      f"{tot['cpu'] * per:.2f} | {'PASS' if rtf >= 2 else 'FAIL'} | "
+                      f"{_load()} |", flush=True)
+
+
+def _load() -> str:
+    try:
+        return " ".join(f"{v:.1f}" for v in os.getloadavg())
+    except OSError:
+        return "-"
 
 
 if __name__ == "__main__":
