@@ -113,11 +113,13 @@ def test_bad_rates_are_refused(scene):
 
 
 def test_every_start_region_of_the_default_scene_can_be_a_start(arm, scene):
-    """The corners of each start box (the "front" one begins 12 cm before the near edge and
-    needs up to ~27 degrees of tilt, inside the controller's 30-degree limit)."""
+    """Corners, face and edge midpoints of each start box (the "front" one begins 12 cm
+    before the near edge; the middle of its near face, 14 cm from the joint-1 axis, needs
+    ~37.5 degrees of tilt, inside the controller's 40-degree limit; its corners only ~27)."""
     for region in scene.start_regions:
         c, s = np.asarray(region.center), np.asarray(region.spread)
-        for sign in np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).T.reshape(-1, 3):
+        grid = np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1])).T.reshape(-1, 3)
+        for sign in grid:
             target = c + sign * s
             res = arm.reset(target)
             np.testing.assert_allclose(arm.tip_position(), target, atol=1e-4)

@@ -15,7 +15,7 @@ being integrated::
 * Orientation: a weak spring ``k_r`` pulls the probe towards straight down (``u theta`` is the
   rotation vector from the probe axis to -z); tilt is *allowed*, because with the probe held
   exactly vertical no placement reaches the whole table (wam7.md), but beyond the named
-  ``max_tilt`` (30 degrees by default, see ImpedanceGains) a stiff spring ``k_lim`` pushes
+  ``max_tilt`` (40 degrees by default, see ImpedanceGains) a stiff spring ``k_lim`` pushes
   back.
 * The reference is integrated from the commanded velocity and **leashed**: without the leash
   a velocity command into the table winds the reference down without bound and the normal
@@ -63,8 +63,10 @@ class ImpedanceGains:
     max_tilt_deg : float
         Tilt of the probe from vertical (degrees) beyond which ``tilt_limit_stiffness`` acts.
         The table top and 3 cm beyond its edges need at most ~11 degrees (20 is the tested
-        guarantee); 30 admits the default scene's "front" start region, which begins up to
-        12 cm in front of the near edge and needs up to 27 degrees.
+        guarantee); 40 admits the whole of the default scene's "front" start region, which
+        begins up to 12 cm in front of the near edge: its corners need up to 27 degrees, but
+        the middle of its near face (x = -0.37 m, y = 0, 14 cm from the joint-1 axis) needs
+        37.5 (a rollout from there was refused at the former 30).
     tilt_limit_stiffness : float
         Extra rotational stiffness (N m/rad) on the tilt beyond ``max_tilt_deg``.
     posture_stiffness, posture_damping : float
@@ -82,7 +84,7 @@ class ImpedanceGains:
     damping: float = 60.0
     rot_stiffness: float = 4.0
     rot_damping: float = 0.4
-    max_tilt_deg: float = 30.0
+    max_tilt_deg: float = 40.0
     tilt_limit_stiffness: float = 60.0
     posture_stiffness: float = 25.0
     posture_damping: float = 10.0
