@@ -219,3 +219,58 @@ def test_infogain_two_plies_runs_and_samples_the_gmm_without_particles():
                     covariances=(0.02 ** 2) * np.eye(3)[None])
     v = c.velocity(s, np.zeros(3))
     assert np.all(np.isfinite(v)) and np.linalg.norm(v) > 0
+
+
+def test_gmr_falls_back_to_the_goal_when_the_arm_is_held_back():
+    """A policy that always says -x drives the point probe into the workspace wall (a limit
+    no sensation reports). After ``blocked_after`` seconds held there the controller goes
+    straight for the goal for ``blocked_hold`` seconds, then hands back to the policy."""
+    from blindsearch.control import run_episode
+
+    model = _one_component_policy(np.array([-1.0, 0.0, 0.0]))
+    c = make_controller("gmr", model=model, scene=SCENE, blocked_after=0.5, blocked_hold=1.0)
+    wall = SCENE.workspace.lo[0]
+    start = [wall + 0.02, 0.0, 0.15]
+    r = run_episode(c, SCENE, start, np.random.default_rng(0), init="perfect",
+                    n_particles=50, time_budget=3.0, belief_every=1)
+    tr = r.trajectory
+    mode = tr["mode"].to_numpy()
+    first = int(np.flatnonzero(mode == "blocked")[0])
+    # 2 cm at 5 cm/s is 0.4 s of travel, then 0.5 s held at the wall
+    t_wall = float(tr["t"].iloc[int(np.flatnonzero(tr["x"].to_numpy() <= wall + 1e-9)[0])])
+    assert tr["t"].iloc[first] == pytest.approx(t_wall + 0.5, abs=0.03)
+    held = tr.iloc[first:first + 95]  # the 1 s hold (minus the loop's one-period lag)
+    assert (held["mode"] == "blocked").all()
+    v = held[["vx", "vy", "vz"]].to_numpy()
+    to_goal = SCENE.goal_center - held[["bx", "by", "bz"]].to_numpy()
+    cos = np.sum(v * to_goal, axis=1) / np.linalg.norm(v, axis=1) / np.linalg.norm(
+        to_goal, axis=1)
+    assert np.all(cos > 0.999)
+    # handed back: the policy's -x again, into the wall again
+    assert (tr["mode"].iloc[first + 110:first + 130] == "gmr").all()
+    assert r.summary["n_blocked"] >= 1
+    # disabled: never blocked
+    c0 = make_controller("gmr", model=model, scene=SCENE, blocked_after=0.0)
+    r0 = run_episode(c0, SCENE, start, np.random.default_rng(0), init="perfect",
+                     n_particles=50, time_budget=2.0, belief_every=1)
+    assert (r0.trajectory["mode"] == "gmr").all() and r0.summary["n_blocked"] == 0
+
+
+def test_frame_offset_shifts_where_the_model_is_conditioned():
+    """Two components, "+x on the top" (z = 0.03) and "down in the air" (z = 0.06): the
+    offset moves x̂ before conditioning, so the same believed position reads as the other
+    component's place."""
+    from blindsearch.models import GaussianMixture, PolicyModel
+
+    means = np.array([[1.0, 0.0, 0.0, 0.0, 0.0, 0.03, 0.5],
+                      [0.0, 0.0, -1.0, 0.0, 0.0, 0.06, 0.5]])
+    cov = np.diag([1e-3, 1e-3, 1e-3, 0.1, 0.1, 1e-5, 0.2])
+    model = PolicyModel(GaussianMixture(np.full(2, 0.5), means, np.stack([cov, cov])),
+                        u_feature="sigma_max", u_bounds=(0.0, 0.1))
+    s = FakeSummary(x_hat=np.array([0.0, 0.0, 0.03]), sigma_max=0.05)
+    for offset, want in (((0.0, 0.0, 0.0), [1.0, 0.0, 0.0]), ((0.0, 0.0, 0.03), [0, 0, -1.0])):
+        c = make_controller("gmr-plain", model=model, scene=SCENE, frame_offset=offset)
+        c.reset(np.random.default_rng(0))
+        v = c.velocity(s, np.zeros(3))
+        np.testing.assert_allclose(v / np.linalg.norm(v), want, atol=1e-6)
+        assert c.config()["frame_offset"] == list(offset)

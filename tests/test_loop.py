@@ -176,3 +176,50 @@ def test_failure_reasons():
     r = run_episode(c, SCENE, [0.0, 0.0, 0.2], np.random.default_rng(4), init="perfect",
                     n_particles=60, time_budget=0.5)
     assert r.summary["failure"] == "wandering" and r.summary["end_place"] == "air"
+
+
+def _traj(points, err, speed=0.05, force=0.0, air=None):
+    """A hand-made trajectory table with the columns the failure bookkeeping reads."""
+    import pandas as pd
+
+    p = np.asarray(points, dtype=float)
+    n = len(p)
+    return pd.DataFrame({"t": (np.arange(n) + 1) / 100.0, "x": p[:, 0], "y": p[:, 1],
+                         "z": p[:, 2], "err": np.asarray(err, dtype=float),
+                         "speed": np.full(n, speed), "contact_force": np.full(n, force),
+                         "s_air": np.zeros(n) if air is None else np.asarray(air)})
+
+
+def test_lost_place_is_the_final_loss_not_an_early_transient():
+    from blindsearch.control.loop import _lost_place
+
+    on_top = [0.0, 0.0, TOP + 0.005]
+    beyond = [SCENE.table.hi[0] + 0.05, 0.0, TOP]  # beside the far side
+    pts = [on_top] * 6 + [beyond] * 4
+    # good, a transient above 3 cm, good again, then lost for good off the table
+    err = [0.01, 0.05, 0.01, 0.01, 0.01, 0.01, 0.04, 0.2, 0.5, 0.7]
+    place, t = _lost_place(SCENE, _traj(pts, err))
+    assert place == "off-table" and t == pytest.approx(0.07)
+    # a run that ends with a good belief lost nothing; one never localised has no place
+    assert _lost_place(SCENE, _traj(pts, [0.01] * 9 + [0.02])) == (None, None)
+    assert _lost_place(SCENE, _traj(pts, [0.5] * 10)) == (None, None)
+
+
+def test_left_table_and_blocked_time():
+    from blindsearch.control.loop import _blocked_time, _left_table
+
+    hx = SCENE.table.hi[0]
+    # along the top to the far edge, then beyond it (off the table), then held in place
+    xs = np.r_[np.linspace(0.0, hx - 0.002, 20), hx + 0.02, np.full(9, hx + 0.03)]
+    pts = np.c_[xs, np.zeros(30), np.full(30, TOP + 0.005)]
+    air = np.r_[np.zeros(20), np.ones(10)]
+    tr = _traj(pts, np.zeros(30), air=air)
+    lt = _left_table(SCENE, tr)
+    assert lt["from"] == "edge" and lt["t"] == pytest.approx(0.21)
+    assert lt["x"] == pytest.approx(hx + 0.02)
+    # the last 8 steps did not move although commanded at 5 cm/s, free of contact
+    assert _blocked_time(tr, 100.0) == pytest.approx(0.08)
+    # pressed against a solid (contact force) is not "blocked by reach"
+    assert _blocked_time(_traj(pts, np.zeros(30), force=3.0, air=air), 100.0) == 0.0
+    # starting in the air beside the table is not leaving it
+    assert _left_table(SCENE, _traj(pts[20:], np.zeros(10), air=np.ones(10))) is None

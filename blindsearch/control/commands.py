@@ -68,6 +68,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--beta-max", type=float, default=0.05, help="max speed (m/s, 0.05)")
     p.add_argument("--temperature", type=float, default=1.0,
                    help="direction-consistency temperature of gmr/hybrid (default 1)")
+    p.add_argument("--blocked-after", type=float, default=1.0, metavar="S",
+                   help="gmr/hybrid: after S seconds held back without contact (the arm's "
+                        "reach), go straight for the goal for --blocked-hold seconds "
+                        "(default 1; 0: never)")
+    p.add_argument("--blocked-hold", type=float, default=2.0, metavar="S",
+                   help="gmr/hybrid: how long that fallback lasts (default 2 s)")
+    p.add_argument("--frame-offset", type=_vec3, default=(0.0, 0.0, 0.0), metavar="DX,DY,DZ",
+                   help="gmr/hybrid: added to x̂ before the model is conditioned (m; the "
+                        "model's frame relative to the fingertip's; default 0,0,0)")
     p.add_argument("--hybrid-threshold", type=float, default=0.062,
                    help="hybrid: switch to greedy below this rescaled U (default 0.062)")
     p.add_argument("--record-particles", type=int, default=0, metavar="N",
@@ -96,7 +105,10 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     arm = args.arm or default_arm()
     params: dict = {"kp": args.kp, "beta_min": args.beta_min, "beta_max": args.beta_max}
     if args.controller in ("gmr", "gmr-plain", "hybrid"):
-        params["temperature"] = args.temperature
+        if args.blocked_after < 0 or args.blocked_hold < 0:
+            raise BadInput("--blocked-after and --blocked-hold must be >= 0")
+        params.update(temperature=args.temperature, blocked_after=args.blocked_after,
+                      blocked_hold=args.blocked_hold, frame_offset=list(args.frame_offset))
     if args.controller == "hybrid":
         params["threshold"] = args.hybrid_threshold
     teleport = None

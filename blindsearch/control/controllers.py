@@ -141,24 +141,42 @@ class GMRController(Controller):
         Direction-consistency temperature (1 = the paper's factor).
     gmr_params : dict
         Passed on to :class:`blindsearch.models.DirectionConsistentGMR`.
+    blocked_after, blocked_hold : float
+        The fallback when the arm is held back without contact (see :meth:`notify_blocked`).
+    frame_offset : (3,) array
+        Added to x̂ before the model is conditioned: the model's position frame relative to
+        the table frame of the tip centre (e.g. a model learned from a tracked hand whose
+        marker sits higher above the table than the robot's fingertip centre).
     """
 
     def __init__(self, model: Any, scene: Scene, speed: SpeedLaw | None = None,
                  plain: bool = False, temperature: float = 1.0,
-                 gmr_params: dict[str, Any] | None = None) -> None:
+                 gmr_params: dict[str, Any] | None = None, blocked_after: float = 1.0,
+                 blocked_hold: float = 2.0, frame_offset: Any = (0.0, 0.0, 0.0)) -> None:
         super().__init__(scene, speed)
         self.model = model
+        self.frame_offset = np.asarray(frame_offset, dtype=float).reshape(3)
         self.plain = plain
         self.name = "gmr-plain" if plain else "gmr"
         self.temperature = float(temperature)
         self.gmr_params = dict(gmr_params or {})
         self.u_feature = getattr(model, "u_feature", "H_upper")
+        if blocked_after < 0 or blocked_hold < 0:
+            raise ValueError("blocked_after and blocked_hold must be >= 0")
+        self.blocked_after = float(blocked_after)
+        self.blocked_hold = float(blocked_hold)
         self._policy = None
         self._switch_base = 0
+        self._t = 0.0
+        self._fallback_until = -np.inf
+        self.n_blocked = 0
 
     def reset(self, rng: np.random.Generator) -> None:
         super().reset(rng)
         self._switch_base = 0
+        self._t = 0.0
+        self._fallback_until = -np.inf
+        self.n_blocked = 0
         from blindsearch.models import DirectionConsistentGMR, PlainGMR
 
         if self.plain:
@@ -167,6 +185,22 @@ class GMRController(Controller):
             self._policy = DirectionConsistentGMR(self.model, rng=rng,
                                                   temperature=self.temperature,
                                                   **self.gmr_params)
+
+    def advance(self, dt: float) -> None:
+        """Tell the controller that ``dt`` seconds passed (the loop calls it each period)."""
+        self._t += dt
+
+    def notify_blocked(self, seconds: float) -> None:
+        """The loop reports for how long the tip has been held back without contact (its
+        measured motion under a fifth of the commanded speed, no contact force): the arm's
+        reach, not a solid. After ``blocked_after`` seconds the policy's direction is one
+        the arm cannot follow; the controller then goes straight for the goal from x̂ for
+        ``blocked_hold`` seconds (``mode`` "blocked") and hands back to the policy.
+        ``blocked_after = 0`` disables this."""
+        if (self.blocked_after > 0 and seconds >= self.blocked_after
+                and self._t >= self._fallback_until):
+            self._fallback_until = self._t + self.blocked_hold
+            self.n_blocked += 1
 
     def raw_u(self, summary: Any) -> float:
         return float(getattr(summary, self.u_feature))
@@ -177,16 +211,23 @@ class GMRController(Controller):
     def direction(self, summary: Any, heading: np.ndarray, belief: Any = None) -> np.ndarray:
         if self._policy is None:
             raise RuntimeError("call reset(rng) before the first step")
+        if self._t < self._fallback_until:
+            self.mode = "blocked"
+            self.last_weights = None
+            self.n_switches = self._switch_base + int(getattr(self._policy, "n_switches", 0))
+            return self.goal - np.asarray(summary.x_hat, dtype=float)
         self.mode = self.name
-        d = self._policy.direction(np.asarray(summary.x_hat, dtype=float), self.raw_u(summary),
-                                   heading)
+        d = self._policy.direction(np.asarray(summary.x_hat, dtype=float) + self.frame_offset,
+                                   self.raw_u(summary), heading)
         self.last_weights = getattr(self._policy, "last_weights", None)
         self.n_switches = self._switch_base + int(getattr(self._policy, "n_switches", 0))
         return d
 
     def config(self) -> dict[str, Any]:
         return {**super().config(), "temperature": self.temperature,
-                "u_feature": self.u_feature, "gmr_params": self.gmr_params}
+                "u_feature": self.u_feature, "gmr_params": self.gmr_params,
+                "blocked_after": self.blocked_after, "blocked_hold": self.blocked_hold,
+                "frame_offset": self.frame_offset.tolist()}
 
 
 class HybridController(GMRController):
@@ -202,9 +243,11 @@ class HybridController(GMRController):
 
     def __init__(self, model: Any, scene: Scene, speed: SpeedLaw | None = None,
                  threshold: float = 0.062, hysteresis: float = 0.05, temperature: float = 1.0,
-                 gmr_params: dict[str, Any] | None = None) -> None:
+                 gmr_params: dict[str, Any] | None = None, blocked_after: float = 1.0,
+                 blocked_hold: float = 2.0, frame_offset: Any = (0.0, 0.0, 0.0)) -> None:
         super().__init__(model, scene, speed, plain=False, temperature=temperature,
-                         gmr_params=gmr_params)
+                         gmr_params=gmr_params, blocked_after=blocked_after,
+                         blocked_hold=blocked_hold, frame_offset=frame_offset)
         self.name = "hybrid"
         self.threshold = float(threshold)
         self.hysteresis = float(hysteresis)
@@ -233,7 +276,8 @@ class HybridController(GMRController):
                                + int(getattr(self._policy, "n_switches", 0)))
             return self.goal - np.asarray(summary.x_hat, dtype=float)
         d = super().direction(summary, heading, belief)
-        self.mode = "gmr"
+        if self.mode != "blocked":
+            self.mode = "gmr"
         self.n_switches += self._handovers
         return d
 

@@ -306,6 +306,8 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
     teleported_at: float | None = None
     err_before_teleport = float("nan")
     v = np.zeros(3)
+    blocked_for = 0.0
+    notify_blocked = getattr(controller, "notify_blocked", None)
     k = 0
     while not reached and t_now < time_budget - 1e-9:
         fresh = False
@@ -349,6 +351,17 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
             cur_heading = odo / on
         else:
             cur_heading = last_cmd_dir.copy()
+
+        # Held back without contact (moving at under a fifth of the command, no contact
+        # force): the arm's reach or the workspace wall, which no sensation reports. The
+        # controller is told for how long (the learned policy then falls back, see
+        # GMRController.notify_blocked).
+        if sp > 1e-3 and on < 0.2 * sp * dt and float(info.contact_force) < 1e-6:
+            blocked_for += dt
+        else:
+            blocked_for = 0.0
+        if notify_blocked is not None:
+            notify_blocked(blocked_for)
 
         tip = np.asarray(info.tip, dtype=float)
         row = rec[k]
@@ -420,6 +433,7 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
         "path_length": path_length,
         "final_error": final_err,
         "n_switches": int(getattr(controller, "n_switches", 0)),
+        "n_blocked": int(getattr(controller, "n_blocked", 0)),
         "start": start_pos.tolist(),
         "start_region": region.name if region is not None else None,
         "end": np.asarray(end).tolist(),
@@ -442,7 +456,10 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
         "timing": timing,
     }
     summary_out["failure"] = failure_reason(summary_out)
-    summary_out["lost_place"] = _lost_place(scene, traj)
+    summary_out["lost_place"], summary_out["lost_at"] = (
+        (None, None) if reached else _lost_place(scene, traj))
+    summary_out["left_table"] = _left_table(scene, traj)
+    summary_out["blocked_time"] = _blocked_time(traj, control_rate)
     particles = None
     if record_particles and p_t:
         particles = {"t": np.asarray(p_t), "particles": np.stack(p_x), "weights": np.stack(p_w)}
@@ -461,18 +478,58 @@ def failure_reason(summary: dict[str, Any]) -> str | None:
 
 
 def _lost_place(scene: Scene, traj: pd.DataFrame, good: float = 0.02, bad: float = 0.03
-                ) -> str | None:
-    """Where the belief was first lost: the place of the tip at the first step whose error
-    exceeded ``bad`` after having been below ``good`` (None if that never happened)."""
+                ) -> tuple[str | None, float | None]:
+    """Where and when the belief was lost *for good*: the place of the tip, and the time, at
+    the first step with error above ``bad`` after the last step with error below ``good``.
+    (None, None) when the run ended with a good belief (final error <= ``bad``) or never had
+    one; an early transient that the filter corrected is not the loss that failed the run.
+    """
     err = traj["err"].to_numpy()
+    if not len(err) or err[-1] <= bad:
+        return None, None
     ok = np.flatnonzero(err < good)
     if not len(ok):
-        return None
-    after = np.flatnonzero(err[ok[0]:] > bad)
+        return None, None
+    after = np.flatnonzero(err[ok[-1]:] > bad)
     if not len(after):
+        return None, None
+    r = traj.iloc[ok[-1] + after[0]]
+    return classify_place(scene, np.array([r["x"], r["y"], r["z"]])), float(r["t"])
+
+
+def _left_table(scene: Scene, traj: pd.DataFrame) -> dict[str, Any] | None:
+    """The first time the tip went off the table after having touched its top: when, where
+    (x, y, z) and the feature it left from ("edge" / "corner" / "surface": the place of the
+    last on-table step). None if it never touched the top or never left it."""
+    pos = traj[["x", "y", "z"]].to_numpy()
+    if not len(pos):
         return None
-    r = traj.iloc[ok[0] + after[0]]
-    return classify_place(scene, np.array([r["x"], r["y"], r["z"]]))
+    places = [classify_place(scene, p) for p in pos]
+    on = np.flatnonzero([q in ("surface", "edge", "corner") and c
+                         for q, c in zip(places, traj["s_air"].to_numpy() < 0.5, strict=True)])
+    if not len(on):
+        return None
+    off = [i for i in range(on[0], len(places)) if places[i] == "off-table"]
+    if not off:
+        return None
+    i = off[0]
+    last_on = int(on[on < i][-1])
+    return {"t": float(traj["t"].iloc[i]), "x": float(pos[i, 0]), "y": float(pos[i, 1]),
+            "z": float(pos[i, 2]), "from": places[last_on]}
+
+
+def _blocked_time(traj: pd.DataFrame, rate: float, frac: float = 0.2) -> float:
+    """Seconds during which the tip moved at under ``frac`` of the commanded speed while
+    free of contact (no contact force): held back by the arm's reach, not by a solid."""
+    if len(traj) < 2:
+        return 0.0
+    pos = traj[["x", "y", "z"]].to_numpy()
+    moved = np.r_[0.0, np.linalg.norm(np.diff(pos, axis=0), axis=1)] * rate
+    sp = traj["speed"].to_numpy()
+    free = traj["contact_force"].to_numpy() < 1e-6
+    blocked = (sp > 1e-3) & (moved < frac * sp) & free
+    blocked[0] = False
+    return float(blocked.sum()) / rate
 
 
 def _first_time(traj: pd.DataFrame, mask: np.ndarray) -> float | None:

@@ -67,6 +67,9 @@ def _flatten(summary: dict[str, Any]) -> dict[str, Any]:
         if k == "timing":
             for kk, vv in v.items():
                 out[f"timing_{kk}"] = vv
+        elif k == "left_table":  # where the tip first went off the table (or None)
+            for kk in ("t", "x", "y", "z", "from"):
+                out[f"left_table_{kk}"] = None if v is None else v[kk]
         elif k in ("start", "end", "teleport_target"):
             for a, vv in zip("xyz", v if v is not None else [np.nan] * 3, strict=True):
                 out[f"{k}_{a}"] = vv
@@ -166,14 +169,16 @@ def aggregate(summary: pd.DataFrame, by: tuple[str, ...] = ("controller",)) -> p
 
 
 def failure_breakdown(summary: pd.DataFrame) -> pd.DataFrame:
-    """Failed runs counted by (start region, why, where the tip ended, where the belief
-    was first lost): the failure analysis of a rollout."""
+    """Failed runs counted by (start region, why, where the tip first slid off the table,
+    where the belief was lost for good, where the tip ended): the failure analysis of a
+    rollout ("-": did not happen)."""
     failed = summary[~summary["reached"].astype(bool)]
-    cols = [c for c in ("start_region", "failure", "end_place", "lost_place")
-            if c in failed.columns]
+    cols = [c for c in ("start_region", "failure", "left_table_from", "lost_place",
+                        "end_place") if c in failed.columns]
     if failed.empty:
         return pd.DataFrame(columns=[*cols, "runs"])
-    return (failed.fillna({"lost_place": "-"}).groupby(cols, dropna=False).size()
+    fill = {c: "-" for c in ("lost_place", "left_table_from") if c in failed.columns}
+    return (failed.fillna(fill).groupby(cols, dropna=False).size()
             .rename("runs").reset_index())
 
 
