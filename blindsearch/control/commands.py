@@ -72,8 +72,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="gmr/hybrid: after S seconds held back without contact (the arm's "
                         "reach), go straight for the goal for --blocked-hold seconds "
                         "(default 1; 0: never)")
-    p.add_argument("--blocked-hold", type=float, default=2.0, metavar="S",
-                   help="gmr/hybrid: how long that fallback lasts (default 2 s)")
+    p.add_argument("--blocked-hold", type=float, default=10.0, metavar="S",
+                   help="gmr/hybrid: how long that fallback lasts (default 10 s)")
     p.add_argument("--frame-offset", type=_vec3, default=(0.0, 0.0, 0.0), metavar="DX,DY,DZ",
                    help="gmr/hybrid: added to x̂ before the model is conditioned (m; the "
                         "model's frame relative to the fingertip's; default 0,0,0)")

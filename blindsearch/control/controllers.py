@@ -152,7 +152,7 @@ class GMRController(Controller):
     def __init__(self, model: Any, scene: Scene, speed: SpeedLaw | None = None,
                  plain: bool = False, temperature: float = 1.0,
                  gmr_params: dict[str, Any] | None = None, blocked_after: float = 1.0,
-                 blocked_hold: float = 2.0, frame_offset: Any = (0.0, 0.0, 0.0)) -> None:
+                 blocked_hold: float = 10.0, frame_offset: Any = (0.0, 0.0, 0.0)) -> None:
         super().__init__(scene, speed)
         self.model = model
         self.frame_offset = np.asarray(frame_offset, dtype=float).reshape(3)
@@ -244,7 +244,7 @@ class HybridController(GMRController):
     def __init__(self, model: Any, scene: Scene, speed: SpeedLaw | None = None,
                  threshold: float = 0.062, hysteresis: float = 0.05, temperature: float = 1.0,
                  gmr_params: dict[str, Any] | None = None, blocked_after: float = 1.0,
-                 blocked_hold: float = 2.0, frame_offset: Any = (0.0, 0.0, 0.0)) -> None:
+                 blocked_hold: float = 10.0, frame_offset: Any = (0.0, 0.0, 0.0)) -> None:
         super().__init__(model, scene, speed, plain=False, temperature=temperature,
                          gmr_params=gmr_params, blocked_after=blocked_after,
                          blocked_hold=blocked_hold, frame_offset=frame_offset)
