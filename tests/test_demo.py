@@ -94,6 +94,12 @@ def test_demo_pipeline_tiny(tmp_path, rerun_cli, capfd):
         assert ("/world/policy/modes" in s.entities) == (d not in ("greedy", "infogain")), d
     for r in expected_rrd:
         assert_verified(rerun_cli, out / r)
+    # A view made later, from the renamed output, still finds the model the rollout used
+    # (its config.json names the path inside the temporary build directory).
+    from blindsearch.viz import record_rollout
+
+    record_rollout(out / "rollouts" / "gmr", tmp_path / "later.rrd", run=0)
+    assert "/world/policy/modes" in read_summary(tmp_path / "later.rrd").entities
 
 
 def test_demo_no_recordings_flag(monkeypatch, tmp_path, capsys):

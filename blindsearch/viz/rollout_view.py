@@ -378,7 +378,10 @@ def _model_from_config(config: dict[str, Any], base: Path) -> Any:
     ref = config.get("model")
     if not isinstance(ref, str) or not ref:
         return None
-    for cand in (Path(ref), base / ref):
+    # A rollout directory moved together with its model (``blindsearch demo`` builds under
+    # a temporary name, then renames) still finds it: the model's name next to an ancestor.
+    near = [a / Path(ref).name for a in list(base.resolve().parents)[:3]]
+    for cand in (Path(ref), base / ref, *near):
         if cand.exists():
             return _load_model(cand)
     return None
