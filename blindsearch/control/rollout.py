@@ -17,6 +17,7 @@ moved into place at the end (nothing half-written); each file in it is written a
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -254,6 +255,10 @@ def run_rollouts(model: Any, controller: str, runs: int, out: str | Path, *,
             "command": "rollout", "controller": controller, "controller_config": probe.config(),
             "model": str(model) if isinstance(model, str | Path) else (
                 None if policy is None else "<in memory>"),
+            # Relative to this directory, so that the two moved together (the demo builds
+            # under a temporary name and renames) still find each other.
+            "model_relative": (os.path.relpath(Path(model).resolve(), out.resolve())
+                               if isinstance(model, str | Path) else None),
             "model_provenance": getattr(policy, "provenance", None),
             "u_feature": getattr(policy, "u_feature", None),
             "u_bounds": list(getattr(policy, "u_bounds", ())) or None,

@@ -375,13 +375,14 @@ def _log_events(rec: Any, data: RolloutData) -> None:
 
 
 def _model_from_config(config: dict[str, Any], base: Path) -> Any:
+    cands = []
+    rel = config.get("model_relative")  # survives moving the two together
+    if isinstance(rel, str) and rel:
+        cands.append(base / rel)
     ref = config.get("model")
-    if not isinstance(ref, str) or not ref:
-        return None
-    # A rollout directory moved together with its model (``blindsearch demo`` builds under
-    # a temporary name, then renames) still finds it: the model's name next to an ancestor.
-    near = [a / Path(ref).name for a in list(base.resolve().parents)[:3]]
-    for cand in (Path(ref), base / ref, *near):
+    if isinstance(ref, str) and ref:
+        cands += [Path(ref), base / ref]
+    for cand in cands:
         if cand.exists():
             return _load_model(cand)
     return None
