@@ -22,6 +22,7 @@ Gaussian mixture whose components sit on the modes of the particle density. Choi
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.distance import cdist
 
 from blindsearch.belief.em import weighted_em
 from blindsearch.belief.meanshift import merge_points, weighted_mean_shift
@@ -33,16 +34,6 @@ goal block is 3 x 6 cm) and above the filter's resolution."""
 
 DEFAULT_COVARIANCE_FLOOR = 0.002
 """Smallest standard deviation (m) of a belief component, added in quadrature."""
-
-
-def _min_sq_dist(x: np.ndarray, modes: np.ndarray) -> np.ndarray:
-    """(N,) squared distance from each point to its nearest mode (one matrix product on
-    centred coordinates, instead of an (N, K, 3) difference array)."""
-    c = x.mean(axis=0)
-    xc, mc = x - c, modes - c
-    d2 = (np.einsum("ij,ij->i", xc, xc)[:, None] + np.einsum("ij,ij->i", mc, mc)[None, :]
-          - 2.0 * (xc @ mc.T))
-    return np.maximum(d2.min(axis=1), 0.0)
 
 
 def weighted_seeds(weights: np.ndarray, n: int) -> np.ndarray:
@@ -105,7 +96,7 @@ def fit_belief_gmm(particles: np.ndarray, weights: np.ndarray,
     if init_modes is not None and len(init_modes):
         seeds = np.concatenate([np.asarray(init_modes, dtype=float).reshape(-1, 3), seeds])
     modes, dens = weighted_mean_shift(x, w, seeds, bandwidth, max_iter=max_iter)
-    d2 = _min_sq_dist(x, modes)
+    d2 = cdist(x, modes, "sqeuclidean").min(axis=1)
     far = d2 > (far_factor * bandwidth) ** 2
     if w[far].sum() > far_weight:
         wf = w * far
