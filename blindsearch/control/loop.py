@@ -356,7 +356,7 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
         # force): the arm's reach or the workspace wall, which no sensation reports. The
         # controller is told for how long (the learned policy then falls back, see
         # GMRController.notify_blocked).
-        if sp > 1e-3 and on < 0.2 * sp * dt and float(info.contact_force) < 1e-6:
+        if held_back(sp, on / dt, float(info.contact_force)):
             blocked_for += dt
         else:
             blocked_for = 0.0
@@ -518,16 +518,24 @@ def _left_table(scene: Scene, traj: pd.DataFrame) -> dict[str, Any] | None:
             "z": float(pos[i, 2]), "from": places[last_on]}
 
 
+def held_back(commanded_speed: Any, measured_speed: Any, contact_force: Any,
+              frac: float = 0.2) -> Any:
+    """Held back without contact: moving at under ``frac`` of a (non-zero) commanded speed
+    with no contact force, i.e. stopped by the arm's reach or the workspace wall, not by a
+    solid. Scalars (the loop, step by step) or arrays (a trajectory, afterwards)."""
+    return ((np.asarray(commanded_speed) > 1e-3)
+            & (np.asarray(measured_speed) < frac * np.asarray(commanded_speed))
+            & (np.asarray(contact_force) < 1e-6))
+
+
 def _blocked_time(traj: pd.DataFrame, rate: float, frac: float = 0.2) -> float:
-    """Seconds during which the tip moved at under ``frac`` of the commanded speed while
-    free of contact (no contact force): held back by the arm's reach, not by a solid."""
+    """Seconds during which the tip was :func:`held_back`."""
     if len(traj) < 2:
         return 0.0
     pos = traj[["x", "y", "z"]].to_numpy()
     moved = np.r_[0.0, np.linalg.norm(np.diff(pos, axis=0), axis=1)] * rate
-    sp = traj["speed"].to_numpy()
-    free = traj["contact_force"].to_numpy() < 1e-6
-    blocked = (sp > 1e-3) & (moved < frac * sp) & free
+    blocked = held_back(traj["speed"].to_numpy(), moved, traj["contact_force"].to_numpy(),
+                        frac)
     blocked[0] = False
     return float(blocked.sum()) / rate
 
