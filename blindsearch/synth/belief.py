@@ -52,7 +52,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy.spatial.distance import cdist
 
+from blindsearch.belief.resampling import systematic
 from blindsearch.scene import Box, Scene
 
 
@@ -197,20 +199,21 @@ class OwnBelief:
         n = len(w)
         m = int(round(self.reset_fraction * n))
         # Keep n - m particles (systematic resampling by weight) ...
-        c = np.cumsum(w)
-        u = (self.rng.random() + np.arange(n - m)) / (n - m)
-        keep = x[np.minimum(np.searchsorted(c, u * c[-1]), n - 1)]
-        # ... and draw m from the pool, near the current belief.
-        ref = x[np.minimum(np.searchsorted(c, (self.rng.random() + np.arange(64)) / 64 * c[-1]),
-                           n - 1)]
-        d2 = (np.sum(pool * pool, 1)[:, None] - 2.0 * pool @ ref.T
-              + np.sum(ref * ref, 1)[None])
-        pw = np.exp(-0.5 * np.maximum(d2, 0.0) / self.reset_radius ** 2).sum(1)
-        pw = pw + 1e-3 * pw.max() + 1e-300
-        pw /= pw.sum()
-        new = pool[self.rng.choice(len(pool), size=m, p=pw)]
+        keep = x[systematic(w, self.rng, n - m)]
+        # ... and draw m from the pool, near the current belief (64 points of it).
+        new = self._draw_near(pool, x[systematic(w, self.rng, 64)], m)
         pf.reset(np.vstack([keep, new]))
         self.n_resets += 1
+
+    def _draw_near(self, pool: np.ndarray, refs: np.ndarray, size: int) -> np.ndarray:
+        """``size`` points of ``pool`` drawn with probability proportional to a Gaussian
+        kernel of radius ``reset_radius`` around the points ``refs`` (summed), plus a small
+        floor so that a belief far from every pool point still draws something."""
+        d2 = cdist(pool, refs, "sqeuclidean")
+        pw = np.exp(-0.5 * d2 / self.reset_radius ** 2).sum(axis=1)
+        pw = pw + 1e-3 * pw.max() + 1e-300
+        pw /= pw.sum()
+        return pool[self.rng.choice(len(pool), size=size, p=pw)]
 
     def _reseed(self, ref: np.ndarray, z: np.ndarray) -> None:
         """After a total degeneracy, start again near where the demonstrator thought it was.
@@ -226,11 +229,7 @@ class OwnBelief:
         pool = self._pool(int(np.argmax(z)))
         if len(pool) == 0:
             return
-        d2 = np.sum((pool - ref) ** 2, axis=1)
-        pw = np.exp(-0.5 * d2 / self.reset_radius ** 2)
-        pw = pw + 1e-3 * pw.max() + 1e-300
-        pw /= pw.sum()
-        self._pf.reset(pool[self.rng.choice(len(pool), size=len(self._pf.weights), p=pw)])
+        self._pf.reset(self._draw_near(pool, ref[None, :], len(self._pf.weights)))
         self.n_reseeds += 1
 
     def at_reach_limit(self, push: np.ndarray, width: float = 0.01) -> OwnBeliefState:
