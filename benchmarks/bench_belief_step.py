@@ -13,13 +13,15 @@ smoothed as much as by our Gaussian kernel of standard deviation ``bandwidth``. 
 reference variants are timed: seeds at every particle (MeanShift's default, the textbook
 algorithm: every point climbs to its mode) and ``bin_seeding=True`` (its fast mode).
 
-Beliefs from four phases of a scripted search on the default scene (in the air, on the
-table, on an edge, localised after the corner) are snapshotted and each step is timed
+Beliefs from five phases of a scripted search on the default scene (in the air, on the
+table, on an edge, at the corner, localised after it) are snapshotted and each step is timed
 from the same snapshot for all (same random stream, so the particles are identical).
 Reported per phase: wall (median) and CPU time, the ratios, the number of components, the
 distance from each heavy (>= 5 %) reference component's mean to our nearest mode,
-|x̂ - x̂_ref| and |U - U_ref|, and (a diagnostic) U of our belief GMM fitted to the
-reference's resampled particles. BLAS pinned to one thread.
+|x̂ - x̂_ref| and |U - U_ref|, (a diagnostic) U of our belief GMM fitted to the
+reference's resampled particles, and the reference against itself (the same step
+resampled with another offset: how reproducible the reference is). BLAS pinned to one
+thread.
 
     python benchmarks/bench_belief_step.py [--reps 20] [--ref-reps 2]
 """
@@ -55,14 +57,15 @@ def _path():
     return np.array(p)
 
 
-PHASES = {"air": 20, "table": 100, "edge": 250, "localised": 380}
+PHASES = {"air": 20, "table": 100, "edge": 250, "corner": 320, "localised": 380}
 
 
-def reference_step(tr: BeliefTracker, d, z, radius: float, floor: float, bin_seeding: bool):
+def reference_step(tr: BeliefTracker, d, z, radius: float, floor: float, bin_seeding: bool,
+                   resample_rng: np.random.Generator | None = None):
     pf = tr.filter
     pf.predict(d, tr.motion.noise_std(d, tr.dt))
     pf.update(z)
-    x = pf.particles[systematic(pf.weights, pf.rng)]
+    x = pf.particles[systematic(pf.weights, pf.rng if resample_rng is None else resample_rng)]
     ms = MeanShift(bandwidth=radius, bin_seeding=bin_seeding).fit(x)
     centers = ms.cluster_centers_
     with warnings.catch_warnings():
@@ -119,7 +122,8 @@ def main() -> None:
                     lambda a, d=d, z=z, bins=bins: reference_step(
                         a, d, z, radius, tr.covariance_floor, bins), snap, args.ref_reps)
                 heavy = mu_ref[w_ref >= 0.05]
-                dist = [float(np.min(np.linalg.norm(s.means - m, axis=1))) for m in heavy]
+                modes = s.means[:s.n_modes]
+                dist = [float(np.min(np.linalg.norm(modes - m, axis=1))) for m in heavy]
                 row[label] = {
                     "ms": round(1e3 * t_ref, 1), "cpu_ms": round(1e3 * c_ref, 1),
                     "speedup_wall": round(t_ref / t_ours, 1),
@@ -134,6 +138,18 @@ def main() -> None:
                 g = fit_belief_gmm(x_ref, np.ones(len(x_ref)), bw,
                                    covariance_floor=tr.covariance_floor)
                 row[label]["U_ours_on_resampled"] = round(entropy_bounds(*g)[1], 3)
+                if bins:
+                    continue
+                # The reference against itself: the same step, resampled with another
+                # offset. Where it cannot reproduce its own modes and U, no method can
+                # agree with it more closely than this.
+                w2, mu2, u2, _ = reference_step(
+                    copy.deepcopy(snap), d, z, radius, tr.covariance_floor, False,
+                    resample_rng=np.random.default_rng(1))
+                dist2 = [float(np.min(np.linalg.norm(mu2 - m, axis=1))) for m in heavy]
+                row[label]["self"] = {
+                    "modes": len(w2), "max_heavy_mode_dist_cm": round(100 * max(dist2), 2),
+                    "dU": round(abs(u2 - u_ref), 3)}
             out["phases"].append(row)
     out["half_bandwidth_cm"] = 100 * bw / 2
     out["loadavg_after"] = os.getloadavg()

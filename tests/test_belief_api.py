@@ -76,8 +76,11 @@ def test_tracker_summary_fields(scene):
         assert hasattr(s, f)
     assert s.x_hat.shape == (3,)
     assert s.U == s.H_upper and s.H_lower <= s.H_upper
-    assert np.allclose(s.x_hat, s.means[0]) and s.weights[0] == s.weights.max()
-    assert s.n_modes == len(s.weights) and np.isclose(s.weights.sum(), 1.0)
+    k = s.n_modes
+    assert 1 <= k <= len(s.weights) and np.isclose(s.weights.sum(), 1.0)
+    # x̂ is the heaviest mode component; the modes come first, heaviest first.
+    assert np.allclose(s.x_hat, s.means[0]) and s.weights[0] == s.weights[:k].max()
+    assert np.all(np.diff(s.weights[:k]) <= 0)
     assert tr.particles.shape == (300, 3) and tr.weights.shape == (300,)
     s1 = tr.reset(scene.start_region("front"))
     assert np.all(scene.start_region("front").contains(tr.particles))

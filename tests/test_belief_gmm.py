@@ -108,3 +108,64 @@ def test_belief_gmm_finds_every_hypothesis_and_the_edge_tail():
     near_tail = np.abs(mu2[:, 1] + 0.348) < 0.01
     assert near_tail.any() and np.isclose(pi2[near_tail].sum(), 0.1, atol=0.02)
     assert np.allclose(mu2[0], corners[0], atol=0.001)
+
+
+def _sklearn_reference_u(x: np.ndarray, bandwidth: float, floor: float) -> float:
+    """U of the benchmark's reference: MeanShift (flat kernel of the same smoothing,
+    radius sqrt(7) h, a seed at every point) + GaussianMixture from its centres."""
+    from blindsearch.belief import entropy_bounds
+
+    ms = MeanShift(bandwidth=np.sqrt(7.0) * bandwidth).fit(x)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        gm = GaussianMixture(len(ms.cluster_centers_), covariance_type="full",
+                             means_init=ms.cluster_centers_, reg_covar=floor ** 2,
+                             random_state=0).fit(x)
+    return entropy_bounds(gm.weights_, gm.means_, gm.covariances_)[1]
+
+
+def test_outliers_do_not_inflate_the_mode_and_u_matches_sklearn():
+    """A localised belief (sd 4 mm) plus 0.3 % of its points scattered over the workspace,
+    as the uniform re-draws leave them. Folded into the mode, the outliers inflate its
+    covariance tenfold in volume; as their own components they leave it alone and U agrees
+    with the MeanShift + GaussianMixture reference."""
+    from blindsearch.belief import entropy_bounds
+    from blindsearch.belief.gmm import fit_belief_mixture
+
+    rng = np.random.default_rng(11)
+    core = rng.normal([0.2, 0.3, 0.03], 0.004, (997, 3))
+    stray = rng.uniform([-0.45, -0.55, -0.1], [0.45, 0.55, 0.28], (3, 3))
+    x = np.vstack([core, stray])
+    w = np.ones(len(x))
+    g = fit_belief_mixture(x, w, 0.03)
+    assert g.n_modes == 1 and len(g.weights) == 4
+    assert np.isclose(g.weights.sum(), 1.0) and np.isclose(g.weights[0], 0.997)
+    want = np.cov(core.T, bias=True) + 0.002 ** 2 * np.eye(3)
+    np.testing.assert_allclose(g.covariances[0], want, rtol=0.02, atol=1e-8)
+    u = entropy_bounds(g.weights, g.means, g.covariances)[1]
+    ref = _sklearn_reference_u(x, 0.03, 0.002)
+    assert abs(u - ref) < 0.05
+    # Negative control: folding them into the mode (the earlier behaviour) is far off.
+    folded = fit_belief_gmm(x, w, 0.03, outlier_factor=None)
+    assert entropy_bounds(*folded)[1] - ref > 1.0
+    # The tuple interface is the same mixture.
+    np.testing.assert_array_equal(fit_belief_gmm(x, w, 0.03)[1], g.means)
+
+
+def test_one_stretch_of_edge_is_not_split_into_a_chain():
+    """A hypothesis spread 20 cm along an edge: modes closer than the flat kernel's
+    radius are one mode (as MeanShift suppresses centres within its radius), so U agrees
+    with the reference; half-bandwidth merging leaves a chain of overlapping components
+    whose upper bound overstates U."""
+    from blindsearch.belief import entropy_bounds
+
+    rng = np.random.default_rng(12)
+    x = np.column_stack([rng.normal(0.248, 0.002, 1000), rng.uniform(0.0, 0.2, 1000),
+                         rng.normal(0.027, 0.002, 1000)])
+    w = np.ones(len(x))
+    pi, mu, cov = fit_belief_gmm(x, w, 0.03)
+    ref = _sklearn_reference_u(x, 0.03, 0.002)
+    assert len(pi) <= 2
+    assert abs(entropy_bounds(pi, mu, cov)[1] - ref) < 0.05
+    chain = fit_belief_gmm(x, w, 0.03, merge_radius=0.015)
+    assert len(chain[0]) >= 4 and entropy_bounds(*chain)[1] - ref > 0.5

@@ -5,18 +5,20 @@ Public interface (contract 1 of the team):
 
 * :class:`ParticleFilter` (``predict``, ``update``, ``particles``, ``weights``, ``ess``);
 * :class:`BeliefTracker` and :class:`BeliefSummary`;
-* :func:`fit_belief_gmm` and :func:`entropy_bounds`.
+* :func:`fit_belief_gmm` (:func:`fit_belief_mixture`, :class:`BeliefGMM`) and
+  :func:`entropy_bounds`.
 """
 
 from blindsearch.belief.entropy import entropy_bounds
 from blindsearch.belief.filter import ParticleFilter
-from blindsearch.belief.gmm import fit_belief_gmm
+from blindsearch.belief.gmm import BeliefGMM, fit_belief_gmm, fit_belief_mixture
 from blindsearch.belief.models import HUMAN_MOTION, ROBOT_MOTION, MotionModel, TouchModel
 from blindsearch.belief.tracker import BeliefSummary, BeliefTracker
 
 __all__ = [
     "HUMAN_MOTION",
     "ROBOT_MOTION",
+    "BeliefGMM",
     "BeliefSummary",
     "BeliefTracker",
     "MotionModel",
@@ -24,4 +26,5 @@ __all__ = [
     "TouchModel",
     "entropy_bounds",
     "fit_belief_gmm",
+    "fit_belief_mixture",
 ]

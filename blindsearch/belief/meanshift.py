@@ -14,6 +14,8 @@ work in float32 with broadcast additions (measured, S = 40, N = 1000). Seeds clo
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 
@@ -33,6 +35,44 @@ def merge_points(points: np.ndarray, scores: np.ndarray, radius: float) -> np.nd
             keep.append(i)
             alive &= ~close[i]
     return order[np.asarray(keep, dtype=np.int64)]
+
+
+def kernel_moments(points: np.ndarray, weights: np.ndarray, bandwidth: float,
+                   kernel: str = "gaussian") -> Callable[[np.ndarray], np.ndarray]:
+    """``moments(s)`` -> (S, 4): ``sum_i w_i k(|x_i - s|) x_i`` and ``sum_i w_i k(.)`` at
+    every query point ``s`` (S, 3): the mean-shift step and the (unnormalised) weighted
+    kernel density, for the given particles and kernel."""
+    x64 = np.asarray(points, dtype=float)
+    w = np.asarray(weights, dtype=float)
+    center = w @ x64 / max(w.sum(), 1e-300)
+    x = x64 - center
+    # c scales the squared distance: the Gaussian's exponent, or d2 itself (flat kernel).
+    c = -0.5 / bandwidth ** 2 if kernel == "gaussian" else 1.0
+    xa = np.empty((5, len(x)))
+    xa[:3] = -2.0 * c * x.T
+    xa[3] = c * np.einsum("ij,ij->i", x, x)
+    xa[4] = c
+    xw = np.empty((len(x), 4))
+    xw[:, :3] = x * w[:, None]
+    xw[:, 3] = w
+
+    def moments(q: np.ndarray) -> np.ndarray:
+        s = np.asarray(q, dtype=float) - center
+        sa = np.empty((len(s), 5))
+        sa[:, :3] = s
+        sa[:, 3] = 1.0
+        sa[:, 4] = np.einsum("ij,ij->i", s, s)
+        t = sa @ xa  # c |s - x|^2
+        if kernel == "gaussian":
+            np.minimum(t, 0.0, out=t)
+            np.exp(t, out=t)
+        else:
+            t = (t <= bandwidth ** 2).astype(float)
+        m = t @ xw
+        m[:, :3] += m[:, 3:4] * center  # back to world coordinates
+        return m
+
+    return moments
 
 
 def weighted_mean_shift(points: np.ndarray, weights: np.ndarray, seeds: np.ndarray,
@@ -64,35 +104,9 @@ def weighted_mean_shift(points: np.ndarray, weights: np.ndarray, seeds: np.ndarr
     density : (K,) array
         Weighted kernel density (unnormalised: ``sum_i w_i k(.)``) at each mode.
     """
-    x64 = np.asarray(points, dtype=float)
-    w = np.asarray(weights, dtype=float)
-    center = w @ x64 / max(w.sum(), 1e-300)
-    x = x64 - center
-    s = np.asarray(seeds, dtype=float) - center
+    moments = kernel_moments(points, weights, bandwidth, kernel)
+    s = np.asarray(seeds, dtype=float).copy()
     merge_radius = 0.5 * bandwidth if merge_radius is None else merge_radius
-    # c scales the squared distance: the Gaussian's exponent, or d2 itself (flat kernel).
-    c = -0.5 / bandwidth ** 2 if kernel == "gaussian" else 1.0
-    xa = np.empty((5, len(x)))
-    xa[:3] = -2.0 * c * x.T
-    xa[3] = c * np.einsum("ij,ij->i", x, x)
-    xa[4] = c
-    xw = np.empty((len(x), 4))
-    xw[:, :3] = x * w[:, None]
-    xw[:, 3] = w
-
-    def moments(s: np.ndarray) -> np.ndarray:
-        """(S, 4): sum_i k_i w_i x_i and sum_i k_i w_i for every seed."""
-        sa = np.empty((len(s), 5))
-        sa[:, :3] = s
-        sa[:, 3] = 1.0
-        sa[:, 4] = np.einsum("ij,ij->i", s, s)
-        t = sa @ xa  # c |s - x|^2
-        if kernel == "gaussian":
-            np.minimum(t, 0.0, out=t)
-            np.exp(t, out=t)
-        else:
-            t = (t <= bandwidth ** 2).astype(float)
-        return t @ xw
 
     # Merge the seeds first: many seeds start in the same place once the belief is tight.
     if len(s) > 1:
@@ -116,4 +130,4 @@ def weighted_mean_shift(points: np.ndarray, weights: np.ndarray, seeds: np.ndarr
     keep = dens > 0
     s, dens = s[keep], dens[keep]
     sel = merge_points(s, dens, merge_radius)
-    return s[sel] + center, dens[sel]
+    return s[sel], dens[sel]

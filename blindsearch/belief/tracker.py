@@ -15,7 +15,11 @@ import numpy as np
 
 from blindsearch.belief.entropy import entropy_bounds
 from blindsearch.belief.filter import ParticleFilter
-from blindsearch.belief.gmm import DEFAULT_BANDWIDTH, DEFAULT_COVARIANCE_FLOOR, fit_belief_gmm
+from blindsearch.belief.gmm import (
+    DEFAULT_BANDWIDTH,
+    DEFAULT_COVARIANCE_FLOOR,
+    fit_belief_mixture,
+)
 from blindsearch.belief.linalg3 import max_eigval_sym3
 from blindsearch.belief.models import HUMAN_MOTION, MotionModel
 from blindsearch.scene import Box, Scene, StartRegion
@@ -36,13 +40,16 @@ class BeliefSummary:
     sigma_max : float
         Largest standard deviation of the heaviest component (m).
     n_modes : int
-        Number of belief components.
+        Number of mode components: the first ``n_modes`` of ``weights``, ``means``,
+        ``covariances``; the others hold outlying particles (see
+        :func:`blindsearch.belief.fit_belief_mixture`).
     ess : float
         Effective sample size after weighting, before any resampling.
     resampled, reinit : bool
         Whether this step resampled / reinitialised on total degeneracy.
     weights, means, covariances : arrays (K,), (K, 3), (K, 3, 3)
-        The belief GMM, heaviest first.
+        The belief GMM that U describes: mode components heaviest first, then outlier
+        components.
     """
 
     x_hat: np.ndarray
@@ -97,7 +104,7 @@ class BeliefTracker:
                  motion: MotionModel = HUMAN_MOTION, dt: float = 0.01,
                  bandwidth: float = DEFAULT_BANDWIDTH,
                  covariance_floor: float = DEFAULT_COVARIANCE_FLOOR,
-                 n_em_iter: int = 3, n_seeds: int = 32, **filter_params: Any):
+                 n_em_iter: int = 10, n_seeds: int = 32, **filter_params: Any):
         unknown = set(filter_params) - set(_FILTER_KEYS)
         if unknown:
             raise TypeError(f"unknown BeliefTracker parameters: {sorted(unknown)}")
@@ -156,15 +163,20 @@ class BeliefTracker:
 
     def _summarise(self) -> BeliefSummary:
         pf = self.filter
-        prev = None if self._summary is None else self._summary.means
-        w, mu, cov = fit_belief_gmm(pf.particles, pf.weights, self.bandwidth,
-                                    init_modes=prev, n_seeds=self.n_seeds,
-                                    n_em_iter=self.n_em_iter,
-                                    covariance_floor=self.covariance_floor)
-        pf.set_clusters(w, mu, cov)
+        prev = None if self._summary is None else self._summary.means[:self._summary.n_modes]
+        g = fit_belief_mixture(pf.particles, pf.weights, self.bandwidth, init_modes=prev,
+                               n_seeds=self.n_seeds, n_em_iter=self.n_em_iter,
+                               covariance_floor=self.covariance_floor)
+        # The filter localises its jitter on the mode components only: each particle,
+        # outliers included, is labelled to a mode and jittered with the spread of the
+        # particles so labelled. The outliers' widening of that spread is what lets the
+        # uniform re-draws that explain a touch spread along the surface and rescue a
+        # wrong belief (docs/belief.md, "Outlier mass, U and recovery").
+        pf.set_clusters(*g.modes())
+        w, mu, cov = g.weights, g.means, g.covariances
         lo, hi = entropy_bounds(w, mu, cov)
         sigma = float(np.sqrt(max(float(max_eigval_sym3(cov[0])), 0.0)))
         return BeliefSummary(
             x_hat=mu[0].copy(), U=hi, H_lower=lo, H_upper=hi, sigma_max=sigma,
-            n_modes=len(w), ess=float(pf.ess_observed), resampled=bool(pf.resampled),
+            n_modes=g.n_modes, ess=float(pf.ess_observed), resampled=bool(pf.resampled),
             reinit=bool(pf.reinit), weights=w, means=mu, covariances=cov)

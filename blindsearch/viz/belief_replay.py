@@ -119,9 +119,11 @@ def replay_episode(frames: pd.DataFrame, scene: Scene, triples: str | Path, epis
             tracker.dt = float(t[i] - t[i - 1])
             s = tracker.step(pos[i] - pos[i - 1], sens[i])
         x_hat[i] = s.x_hat
-        gw.append(np.asarray(s.weights, float))
-        gm.append(np.asarray(s.means, float))
-        gc.append(np.asarray(s.covariances, float))
+        # The mode components only (the outlier components are specks of 0.1 % mass).
+        k = s.n_modes
+        gw.append(np.asarray(s.weights[:k], float))
+        gm.append(np.asarray(s.means[:k], float))
+        gc.append(np.asarray(s.covariances[:k], float))
         glen[i] = len(gw[-1])
         if keep_parts and i % every == 0:
             w = np.asarray(tracker.weights, float)[sel]
