@@ -274,3 +274,69 @@ def test_frame_offset_shifts_where_the_model_is_conditioned():
         v = c.velocity(s, np.zeros(3))
         np.testing.assert_allclose(v / np.linalg.norm(v), want, atol=1e-6)
         assert c.config()["frame_offset"] == list(offset)
+
+
+def test_pressed_sideways_predicate():
+    from blindsearch.control.loop import pressed_sideways
+
+    v = np.array([0.05, 0.0, 0.0])
+    assert pressed_sideways(v, 0.001, 5.0)  # pushing +x into a side face, not moving
+    assert not pressed_sideways(v, 0.04, 5.0)  # sliding: moving
+    assert not pressed_sideways(v, 0.001, 0.0)  # no contact: the reach (notify_blocked)
+    assert not pressed_sideways(np.array([0.01, 0.0, -0.05]), 0.001, 5.0)  # pressing down
+    assert not pressed_sideways(np.zeros(3), 0.0, 5.0)  # not commanded
+
+
+def test_gmr_lifts_when_pushed_against_a_side_face_then_hands_back():
+    """The policy says +x; the tip is hooked under the table's top edge. After
+    ``lift_after`` seconds pressed, the controller goes straight up for ``lift_hold``
+    seconds, then follows the policy again; disabled, it never lifts."""
+    d = np.array([1.0, 0.0, 0.0])
+    model = _one_component_policy(d)
+    c = make_controller("gmr", model=model, scene=SCENE, lift_after=0.5, lift_hold=1.0)
+    c.reset(np.random.default_rng(0))
+    s = FakeSummary(x_hat=np.array([-0.255, 0.34, 0.022]), sigma_max=0.05)
+    dirs = []
+    for k in range(300):  # 100 Hz, 3 s, pressed the whole time it is not lifting
+        c.advance(0.01)
+        c.notify_pressed(0.01 * (k + 1) if c.mode != "lift" else 0.0)
+        v = c.velocity(s, np.zeros(3))
+        dirs.append((c.mode, v / np.linalg.norm(v)))
+    modes = np.array([m for m, _ in dirs])
+    first = int(np.flatnonzero(modes == "lift")[0])
+    assert 45 <= first <= 55  # 0.5 s
+    lifted = [u for m, u in dirs if m == "lift"]
+    assert len(lifted) >= 95 and all(np.allclose(u, [0, 0, 1]) for u in lifted)
+    after = first + len(lifted[:100])
+    assert modes[after] == "gmr" and np.allclose(dirs[after][1], d, atol=1e-9)
+    assert c.n_lifts >= 1
+    c0 = make_controller("gmr", model=model, scene=SCENE, lift_after=0.0)
+    c0.reset(np.random.default_rng(0))
+    c0.notify_pressed(10.0)
+    c0.velocity(s, np.zeros(3))
+    assert c0.mode == "gmr" and c0.n_lifts == 0
+
+
+def test_gmr_heads_back_to_the_table_when_believed_beside_it_below_the_top():
+    """x̂ beside the table and below its top: the policy (here: straight down) would take
+    the tip to the floor; the controller heads for the goal instead. Over the table, or
+    beside it but at the top's height, the policy is followed."""
+    down = np.array([0.0, 0.0, -1.0])
+    model = _one_component_policy(down)
+    c = make_controller("gmr", model=model, scene=SCENE)
+    c.reset(np.random.default_rng(0))
+    top = SCENE.table_top
+    beside_low = np.array([0.02, SCENE.table.lo[1] - 0.05, top - 0.03])
+    v = c.velocity(FakeSummary(x_hat=beside_low, sigma_max=0.05), np.zeros(3))
+    want = SCENE.goal_center - beside_low
+    np.testing.assert_allclose(v / np.linalg.norm(v), want / np.linalg.norm(want), atol=1e-9)
+    assert c.mode == "return" and c.n_returns == 1
+    for x in (np.array([0.0, 0.0, top - 0.03]),  # over the footprint (under the table)
+              np.array([0.02, SCENE.table.lo[1] - 0.05, top + 0.01])):  # beside, high
+        v = c.velocity(FakeSummary(x_hat=x, sigma_max=0.05), np.zeros(3))
+        np.testing.assert_allclose(v / np.linalg.norm(v), down, atol=1e-9)
+        assert c.mode == "gmr"
+    off = make_controller("gmr", model=model, scene=SCENE, return_below=None)
+    off.reset(np.random.default_rng(0))
+    v = off.velocity(FakeSummary(x_hat=beside_low, sigma_max=0.05), np.zeros(3))
+    np.testing.assert_allclose(v / np.linalg.norm(v), down, atol=1e-9)

@@ -74,6 +74,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "(default 1; 0: never)")
     p.add_argument("--blocked-hold", type=float, default=10.0, metavar="S",
                    help="gmr/hybrid: how long that fallback lasts (default 10 s)")
+    p.add_argument("--lift-after", type=float, default=1.0, metavar="S",
+                   help="gmr/hybrid: after S seconds pushed sideways against a solid "
+                        "without moving, lift straight up for 1 s (default 1; 0: never)")
+    p.add_argument("--no-return", action="store_true",
+                   help="gmr/hybrid: do not head for the goal when x̂ is beside the table "
+                        "and below its top (default: do)")
     p.add_argument("--frame-offset", type=_vec3, default=(0.0, 0.0, 0.0), metavar="DX,DY,DZ",
                    help="gmr/hybrid: added to x̂ before the model is conditioned (m; the "
                         "model's frame relative to the fingertip's; default 0,0,0)")
@@ -107,8 +113,12 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     if args.controller in ("gmr", "gmr-plain", "hybrid"):
         if args.blocked_after < 0 or args.blocked_hold < 0:
             raise BadInput("--blocked-after and --blocked-hold must be >= 0")
+        if args.lift_after < 0:
+            raise BadInput("--lift-after must be >= 0")
         params.update(temperature=args.temperature, blocked_after=args.blocked_after,
-                      blocked_hold=args.blocked_hold, frame_offset=list(args.frame_offset))
+                      blocked_hold=args.blocked_hold, frame_offset=list(args.frame_offset),
+                      lift_after=args.lift_after,
+                      return_below=None if args.no_return else 0.01)
     if args.controller == "hybrid":
         params["threshold"] = args.hybrid_threshold
     teleport = None

@@ -143,6 +143,13 @@ class GMRController(Controller):
         Passed on to :class:`blindsearch.models.DirectionConsistentGMR`.
     blocked_after, blocked_hold : float
         The fallback when the arm is held back without contact (see :meth:`notify_blocked`).
+    lift_after, lift_hold : float
+        Pushed sideways against a solid without moving for ``lift_after`` seconds, lift
+        straight up for ``lift_hold`` seconds (see :meth:`notify_pressed`); 0 disables.
+    return_below : float or None
+        Believed off the table's footprint (by more than 2 cm) and more than this far
+        below its top, head for the goal instead of the policy (see :meth:`direction`);
+        None disables.
     frame_offset : (3,) array
         Added to x̂ before the model is conditioned: the model's position frame relative to
         the table frame of the tip centre (e.g. a model learned from a tracked hand whose
@@ -152,7 +159,9 @@ class GMRController(Controller):
     def __init__(self, model: Any, scene: Scene, speed: SpeedLaw | None = None,
                  plain: bool = False, temperature: float = 1.0,
                  gmr_params: dict[str, Any] | None = None, blocked_after: float = 1.0,
-                 blocked_hold: float = 10.0, frame_offset: Any = (0.0, 0.0, 0.0)) -> None:
+                 blocked_hold: float = 10.0, frame_offset: Any = (0.0, 0.0, 0.0),
+                 lift_after: float = 1.0, lift_hold: float = 1.0,
+                 return_below: float | None = 0.01) -> None:
         super().__init__(scene, speed)
         self.model = model
         self.frame_offset = np.asarray(frame_offset, dtype=float).reshape(3)
@@ -165,18 +174,30 @@ class GMRController(Controller):
             raise ValueError("blocked_after and blocked_hold must be >= 0")
         self.blocked_after = float(blocked_after)
         self.blocked_hold = float(blocked_hold)
+        if lift_after < 0 or lift_hold < 0:
+            raise ValueError("lift_after and lift_hold must be >= 0")
+        self.lift_after = float(lift_after)
+        self.lift_hold = float(lift_hold)
+        self.return_below = None if return_below is None else float(return_below)
         self._policy = None
         self._switch_base = 0
         self._t = 0.0
         self._fallback_until = -np.inf
+        self._lift_until = -np.inf
         self.n_blocked = 0
+        self.n_lifts = 0
+        self.n_returns = 0
 
     def reset(self, rng: np.random.Generator) -> None:
         super().reset(rng)
         self._switch_base = 0
         self._t = 0.0
         self._fallback_until = -np.inf
+        self._lift_until = -np.inf
         self.n_blocked = 0
+        self.n_lifts = 0
+        self.n_returns = 0
+        self._returning = False
         from blindsearch.models import DirectionConsistentGMR, PlainGMR
 
         if self.plain:
@@ -202,6 +223,46 @@ class GMRController(Controller):
             self._fallback_until = self._t + self.blocked_hold
             self.n_blocked += 1
 
+    def notify_pressed(self, seconds: float) -> None:
+        """The loop reports for how long the tip has been pushed sideways against a solid
+        without moving (under a fifth of the commanded speed, a contact force, a command
+        within 60 degrees of horizontal). The policy knows (x̂, U), not the touch, so
+        a tip that slid a few millimetres below the table's top edge and is told to go
+        on along it (into the side face) would push there until the time runs out. After
+        ``lift_after`` seconds it lifts straight up for ``lift_hold`` seconds (``mode``
+        "lift"), as a person would lift a finger over a ledge, then hands back."""
+        if (self.lift_after > 0 and self.lift_hold > 0 and seconds >= self.lift_after
+                and self._t >= self._lift_until):
+            self._lift_until = self._t + self.lift_hold
+            self.n_lifts += 1
+
+    def _off_table_and_low(self, x_hat: np.ndarray) -> bool:
+        """x̂ beside the table (2 cm beyond its footprint) and ``return_below`` under its
+        top: nothing there to find, and the demonstrations never went there."""
+        if self.return_below is None:
+            return False
+        t = self.scene.table
+        out = np.any((x_hat[:2] < t.lo[:2] - 0.02) | (x_hat[:2] > t.hi[:2] + 0.02))
+        return bool(out and x_hat[2] < self.scene.table_top - self.return_below)
+
+    def _guard(self, summary: Any) -> np.ndarray | None:
+        """The direction of an active fallback (blocked, lift, return), or None."""
+        x_hat = np.asarray(summary.x_hat, dtype=float)
+        if self._t < self._lift_until:
+            self.mode = "lift"
+            return np.array([0.0, 0.0, 1.0])
+        if self._t < self._fallback_until:
+            self.mode = "blocked"
+            return self.goal - x_hat
+        low = self._off_table_and_low(x_hat)
+        if low and not self._returning:
+            self.n_returns += 1
+        self._returning = low
+        if low:
+            self.mode = "return"
+            return self.goal - x_hat
+        return None
+
     def raw_u(self, summary: Any) -> float:
         return float(getattr(summary, self.u_feature))
 
@@ -211,11 +272,11 @@ class GMRController(Controller):
     def direction(self, summary: Any, heading: np.ndarray, belief: Any = None) -> np.ndarray:
         if self._policy is None:
             raise RuntimeError("call reset(rng) before the first step")
-        if self._t < self._fallback_until:
-            self.mode = "blocked"
+        g = self._guard(summary)
+        if g is not None:
             self.last_weights = None
             self.n_switches = self._switch_base + int(getattr(self._policy, "n_switches", 0))
-            return self.goal - np.asarray(summary.x_hat, dtype=float)
+            return g
         self.mode = self.name
         d = self._policy.direction(np.asarray(summary.x_hat, dtype=float) + self.frame_offset,
                                    self.raw_u(summary), heading)
@@ -227,6 +288,8 @@ class GMRController(Controller):
         return {**super().config(), "temperature": self.temperature,
                 "u_feature": self.u_feature, "gmr_params": self.gmr_params,
                 "blocked_after": self.blocked_after, "blocked_hold": self.blocked_hold,
+                "lift_after": self.lift_after, "lift_hold": self.lift_hold,
+                "return_below": self.return_below,
                 "frame_offset": self.frame_offset.tolist()}
 
 
@@ -244,10 +307,11 @@ class HybridController(GMRController):
     def __init__(self, model: Any, scene: Scene, speed: SpeedLaw | None = None,
                  threshold: float = 0.062, hysteresis: float = 0.05, temperature: float = 1.0,
                  gmr_params: dict[str, Any] | None = None, blocked_after: float = 1.0,
-                 blocked_hold: float = 10.0, frame_offset: Any = (0.0, 0.0, 0.0)) -> None:
+                 blocked_hold: float = 10.0, frame_offset: Any = (0.0, 0.0, 0.0),
+                 **guards: Any) -> None:
         super().__init__(model, scene, speed, plain=False, temperature=temperature,
                          gmr_params=gmr_params, blocked_after=blocked_after,
-                         blocked_hold=blocked_hold, frame_offset=frame_offset)
+                         blocked_hold=blocked_hold, frame_offset=frame_offset, **guards)
         self.name = "hybrid"
         self.threshold = float(threshold)
         self.hysteresis = float(hysteresis)
@@ -276,7 +340,7 @@ class HybridController(GMRController):
                                + int(getattr(self._policy, "n_switches", 0)))
             return self.goal - np.asarray(summary.x_hat, dtype=float)
         d = super().direction(summary, heading, belief)
-        if self.mode != "blocked":
+        if self.mode == "hybrid":
             self.mode = "gmr"
         self.n_switches += self._handovers
         return d

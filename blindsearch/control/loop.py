@@ -307,7 +307,9 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
     err_before_teleport = float("nan")
     v = np.zeros(3)
     blocked_for = 0.0
+    pressed_for = 0.0
     notify_blocked = getattr(controller, "notify_blocked", None)
+    notify_pressed = getattr(controller, "notify_pressed", None)
     k = 0
     while not reached and t_now < time_budget - 1e-9:
         fresh = False
@@ -362,6 +364,13 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
             blocked_for = 0.0
         if notify_blocked is not None:
             notify_blocked(blocked_for)
+        # Pushed sideways against a solid without moving (GMRController.notify_pressed).
+        if pressed_sideways(v, on / dt, float(info.contact_force)):
+            pressed_for += dt
+        else:
+            pressed_for = 0.0
+        if notify_pressed is not None:
+            notify_pressed(pressed_for)
 
         tip = np.asarray(info.tip, dtype=float)
         row = rec[k]
@@ -434,6 +443,8 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
         "final_error": final_err,
         "n_switches": int(getattr(controller, "n_switches", 0)),
         "n_blocked": int(getattr(controller, "n_blocked", 0)),
+        "n_lifts": int(getattr(controller, "n_lifts", 0)),
+        "n_returns": int(getattr(controller, "n_returns", 0)),
         "start": start_pos.tolist(),
         "start_region": region.name if region is not None else None,
         "end": np.asarray(end).tolist(),
@@ -526,6 +537,17 @@ def held_back(commanded_speed: Any, measured_speed: Any, contact_force: Any,
     return ((np.asarray(commanded_speed) > 1e-3)
             & (np.asarray(measured_speed) < frac * np.asarray(commanded_speed))
             & (np.asarray(contact_force) < 1e-6))
+
+
+def pressed_sideways(command: Any, measured_speed: float, contact_force: float,
+                     frac: float = 0.2, max_vertical: float = 0.5) -> bool:
+    """Stopped by a solid while pushing sideways: moving at under ``frac`` of a (non-zero)
+    commanded speed, with a contact force, and the command within 60 degrees of
+    horizontal (|v_z| < ``max_vertical`` |v|: pressing down onto the table is not this)."""
+    v = np.asarray(command, dtype=float)
+    sp = float(np.linalg.norm(v))
+    return bool(sp > 1e-3 and measured_speed < frac * sp and contact_force > 1e-6
+                and abs(v[2]) < max_vertical * sp)
 
 
 def _blocked_time(traj: pd.DataFrame, rate: float, frac: float = 0.2) -> float:
