@@ -46,16 +46,21 @@ def entropy_bounds(weights: np.ndarray, means: np.ndarray, covariances: np.ndarr
     else:
         logdet = np.linalg.slogdet(cov)[1]
     upper = float(np.sum(pi * (-np.log(pi) + 0.5 * (d * np.log(2.0 * np.pi * np.e) + logdet))))
-    s = cov[:, None, :, :] + cov[None, :, :, :]  # (K, K, D, D)
-    diff = mu[:, None, :] - mu[None, :, :]
+    # N(mu_i; mu_j, S_i + S_j) is symmetric in (i, j): evaluate the upper triangle only.
+    k = len(pi)
+    iu, ju = np.triu_indices(k)
+    s = cov[iu] + cov[ju]  # (P, D, D)
+    diff = mu[iu] - mu[ju]
     if d == 3:
         sinv, sdet = inv3(s)
         slogdet = np.log(sdet)
     else:
         sinv = np.linalg.inv(s)
         slogdet = np.linalg.slogdet(s)[1]
-    maha = np.einsum("ija,ijab,ijb->ij", diff, sinv, diff)
-    logz = -0.5 * (d * np.log(2.0 * np.pi) + slogdet + maha)  # (K, K)
+    maha = np.einsum("pa,pab,pb->p", diff, sinv, diff)
+    logz = np.empty((k, k))
+    logz[iu, ju] = -0.5 * (d * np.log(2.0 * np.pi) + slogdet + maha)
+    logz[ju, iu] = logz[iu, ju]
     a = logz + np.log(pi)[None, :]
     m = a.max(axis=1, keepdims=True)
     lse = (m + np.log(np.exp(a - m).sum(axis=1, keepdims=True)))[:, 0]

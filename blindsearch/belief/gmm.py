@@ -10,8 +10,9 @@ Gaussian mixture whose components sit on the modes of the particle density. Choi
   ``far_factor * bandwidth`` from every mode when they carry more than ``far_weight`` of
   the mass, so that a long tail (e.g. along an edge) is not folded into the heaviest
   component;
-* EM starts from the modes with isotropic covariances ``bandwidth^2 I`` and weights in
-  proportion to the kernel density at each mode, runs until converged (``em_tol``, at
+* EM starts from the modes with weights in proportion to the kernel density at each mode
+  and the previous step's covariance for a mode near a previous component (warm start;
+  ``bandwidth^2 I`` for a new one), runs until converged (``em_tol``, at
   most ``n_em_iter`` iterations), and adds
   ``covariance_floor^2`` to every covariance's diagonal (a component cannot be tighter
   than the filter can resolve; it also bounds U below);
@@ -114,8 +115,9 @@ def fit_belief_gmm(particles: np.ndarray, weights: np.ndarray,
 
 def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
                        bandwidth: float = DEFAULT_BANDWIDTH, *,
-                       init_modes: np.ndarray | None = None, n_seeds: int = 32,
-                       n_em_iter: int = 10, em_tol: float = 1e-3,
+                       init_modes: np.ndarray | None = None,
+                       init_covariances: np.ndarray | None = None, n_seeds: int = 32,
+                       n_em_iter: int = 7, em_tol: float = 1e-3,
                        covariance_floor: float = DEFAULT_COVARIANCE_FLOOR,
                        far_factor: float = 3.0, far_weight: float = 0.02,
                        min_weight: float = 1e-3, max_iter: int = 6, max_modes: int = 40,
@@ -133,10 +135,15 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
         Mean-shift bandwidth, metres (default 0.03).
     init_modes : (M, 3) array, optional
         Extra seeds, typically the previous step's means (warm start).
+    init_covariances : (M, 3, 3) array, optional
+        The covariances of ``init_modes`` (the previous step's components): a mode within
+        ``merge_radius`` of one starts the EM from its covariance instead of
+        ``bandwidth^2 I``, so that the EM, like the mean-shift, is warm-started (it then
+        converges in one or two iterations where the belief changed little).
     n_seeds : int
         Seeds drawn from the particles in proportion to weight.
     n_em_iter : int
-        EM iterations after mean-shift (at most; default 10).
+        EM iterations after mean-shift (at most; default 7).
     em_tol : float
         Stop the EM once the weighted mean log-likelihood gains less than this (nats per
         particle) in an iteration (default 1e-3, scikit-learn's ``tol``); 0 runs all
@@ -201,7 +208,21 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
     k = len(modes)
     pi0 = dens / dens.sum()
     cov0 = np.broadcast_to(bandwidth ** 2 * np.eye(3), (k, 3, 3)).copy()
-    pi, mu, cov, _ = weighted_em(x, w, pi0, modes, cov0, n_iter=n_em_iter, tol=em_tol,
+    mu0 = modes.copy()
+    if init_covariances is not None and init_modes is not None and len(init_modes):
+        # Warm start: each previous component continues as the densest mode within the
+        # merge radius of it, from its own mean and covariance (the EM's fixed point of
+        # the last step), so the EM needs few iterations where the belief changed little.
+        prev = np.asarray(init_modes, dtype=float).reshape(-1, 3)
+        pcov = np.asarray(init_covariances, dtype=float)
+        dd = cdist(modes, prev, "sqeuclidean")
+        taken = np.zeros(len(prev), dtype=bool)
+        for i in np.argsort(-dens, kind="stable"):
+            j = int(np.argmin(np.where(taken, np.inf, dd[i])))
+            if not taken[j] and dd[i, j] < mr * mr:
+                taken[j] = True
+                mu0[i], cov0[i] = prev[j], pcov[j]
+    pi, mu, cov, _ = weighted_em(x, w, pi0, mu0, cov0, n_iter=n_em_iter, tol=em_tol,
                                  reg_covar=reg, min_weight=min_weight)
     order = np.argsort(-pi, kind="stable")
     pi = pi[order] * w.sum()  # w sums to the mass of the mode components

@@ -104,7 +104,7 @@ class BeliefTracker:
                  motion: MotionModel = HUMAN_MOTION, dt: float = 0.01,
                  bandwidth: float = DEFAULT_BANDWIDTH,
                  covariance_floor: float = DEFAULT_COVARIANCE_FLOOR,
-                 n_em_iter: int = 10, n_seeds: int = 32, **filter_params: Any):
+                 n_em_iter: int = 7, n_seeds: int = 32, **filter_params: Any):
         unknown = set(filter_params) - set(_FILTER_KEYS)
         if unknown:
             raise TypeError(f"unknown BeliefTracker parameters: {sorted(unknown)}")
@@ -158,14 +158,21 @@ class BeliefTracker:
             noise_std = self.motion.noise_std(d, self.dt)
         self.filter.predict(d, noise_std)
         self.filter.update(sensation)
-        self._summary = self._summarise()
+        self._summary = self._summarise(d)
         return self._summary
 
-    def _summarise(self) -> BeliefSummary:
+    def _summarise(self, displacement: np.ndarray | None = None) -> BeliefSummary:
         pf = self.filter
-        prev = None if self._summary is None else self._summary.means[:self._summary.n_modes]
+        prev = prev_cov = None
+        if self._summary is not None:
+            # Warm start from the last step's mode components, moved as the particles were.
+            k = self._summary.n_modes
+            prev, prev_cov = self._summary.means[:k], self._summary.covariances[:k]
+            if displacement is not None:
+                prev = prev + displacement
         g = fit_belief_mixture(pf.particles, pf.weights, self.bandwidth, init_modes=prev,
-                               n_seeds=self.n_seeds, n_em_iter=self.n_em_iter,
+                               init_covariances=prev_cov, n_seeds=self.n_seeds,
+                               n_em_iter=self.n_em_iter,
                                covariance_floor=self.covariance_floor)
         # The filter localises its jitter on the mode components only: each particle,
         # outliers included, is labelled to a mode and jittered with the spread of the
