@@ -10,9 +10,10 @@ Gaussian mixture whose components sit on the modes of the particle density. Choi
   ``far_factor * bandwidth`` from every mode when they carry more than ``far_weight`` of
   the mass, so that a long tail (e.g. along an edge) is not folded into the heaviest
   component;
-* EM starts from the modes with weights in proportion to the kernel density at each mode
-  and the previous step's covariance for a mode near a previous component (warm start;
-  ``bandwidth^2 I`` for a new one), runs until converged (``em_tol``, at
+* EM starts from the modes with weights in proportion to the kernel density at each mode;
+  a mode near one of the previous step's components starts from that component's mean
+  and covariance (warm start), a new one from itself with ``bandwidth^2 I``; it runs
+  until converged (``em_tol``, at
   most ``n_em_iter`` iterations), and adds
   ``covariance_floor^2`` to every covariance's diagonal (a component cannot be tighter
   than the filter can resolve; it also bounds U below);
@@ -51,9 +52,8 @@ from blindsearch.belief.em import weighted_em
 from blindsearch.belief.meanshift import merge_points, weighted_mean_shift
 
 DEFAULT_BANDWIDTH = 0.03
-"""Mean-shift bandwidth (m): the Gaussian kernel's standard deviation. Modes closer than
-half of it are one mode: 1.5 cm is below the table features' spacing that matters (the
-goal block is 3 x 6 cm) and above the filter's resolution."""
+"""Mean-shift bandwidth (m): the Gaussian kernel's standard deviation; above the filter's
+resolution, below the table's size. Modes closer than sqrt(7) of it (7.9 cm) are one."""
 
 DEFAULT_COVARIANCE_FLOOR = 0.002
 """Smallest standard deviation (m) of a belief component, added in quadrature."""
@@ -136,10 +136,11 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
     init_modes : (M, 3) array, optional
         Extra seeds, typically the previous step's means (warm start).
     init_covariances : (M, 3, 3) array, optional
-        The covariances of ``init_modes`` (the previous step's components): a mode within
-        ``merge_radius`` of one starts the EM from its covariance instead of
-        ``bandwidth^2 I``, so that the EM, like the mean-shift, is warm-started (it then
-        converges in one or two iterations where the belief changed little).
+        The covariances of ``init_modes`` (the previous step's components): the densest
+        mode within ``merge_radius`` of one starts the EM from that component's mean and
+        covariance instead of itself and ``bandwidth^2 I``, so that the EM, like the
+        mean-shift, is warm-started and needs few iterations where the belief changed
+        little.
     n_seeds : int
         Seeds drawn from the particles in proportion to weight.
     n_em_iter : int
