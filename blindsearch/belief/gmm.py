@@ -196,13 +196,17 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
         dens = np.concatenate([dens, d2_])
         sel = merge_points(modes, dens, mr)
         modes, dens = modes[sel], dens[sel]
+        d2 = None
     if len(modes) > max_modes:  # modes come densest first from each pass
         top = np.argsort(-dens, kind="stable")[:max_modes]
         modes, dens = modes[top], dens[top]
+        d2 = None
     reg = covariance_floor ** 2
     out = (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)))
     if outlier_factor is not None:
-        lone = cdist(x, modes, "sqeuclidean").min(axis=1) > (outlier_factor * bandwidth) ** 2
+        if d2 is None:  # the modes changed since the distances were taken
+            d2 = cdist(x, modes, "sqeuclidean").min(axis=1)
+        lone = d2 > (outlier_factor * bandwidth) ** 2
         if lone.any() and not lone.all():
             out = _cube_components(x[lone], w[lone], FLAT_RADIUS * bandwidth, reg)
             x, w = x[~lone], w[~lone]

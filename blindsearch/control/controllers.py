@@ -180,24 +180,22 @@ class GMRController(Controller):
         self.lift_hold = float(lift_hold)
         self.return_below = None if return_below is None else float(return_below)
         self._policy = None
+        self._clear_episode()
+
+    def _clear_episode(self) -> None:
+        """The per-episode clock, fallback timers and counters."""
         self._switch_base = 0
         self._t = 0.0
         self._fallback_until = -np.inf
         self._lift_until = -np.inf
+        self._returning = False
         self.n_blocked = 0
         self.n_lifts = 0
         self.n_returns = 0
 
     def reset(self, rng: np.random.Generator) -> None:
         super().reset(rng)
-        self._switch_base = 0
-        self._t = 0.0
-        self._fallback_until = -np.inf
-        self._lift_until = -np.inf
-        self.n_blocked = 0
-        self.n_lifts = 0
-        self.n_returns = 0
-        self._returning = False
+        self._clear_episode()
         from blindsearch.models import DirectionConsistentGMR, PlainGMR
 
         if self.plain:

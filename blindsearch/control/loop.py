@@ -358,17 +358,12 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
         # force): the arm's reach or the workspace wall, which no sensation reports. The
         # controller is told for how long (the learned policy then falls back, see
         # GMRController.notify_blocked).
-        if held_back(sp, on / dt, float(info.contact_force)):
-            blocked_for += dt
-        else:
-            blocked_for = 0.0
+        force = float(info.contact_force)
+        blocked_for = blocked_for + dt if held_back(sp, on / dt, force) else 0.0
         if notify_blocked is not None:
             notify_blocked(blocked_for)
         # Pushed sideways against a solid without moving (GMRController.notify_pressed).
-        if pressed_sideways(v, on / dt, float(info.contact_force)):
-            pressed_for += dt
-        else:
-            pressed_for = 0.0
+        pressed_for = pressed_for + dt if pressed_sideways(v, on / dt, force) else 0.0
         if notify_pressed is not None:
             notify_pressed(pressed_for)
 
@@ -529,24 +524,28 @@ def _left_table(scene: Scene, traj: pd.DataFrame) -> dict[str, Any] | None:
             "z": float(pos[i, 2]), "from": places[last_on]}
 
 
+def stalled(commanded_speed: Any, measured_speed: Any, frac: float = 0.2) -> Any:
+    """Moving at under ``frac`` of a (non-zero) commanded speed. Scalars or arrays."""
+    cs = np.asarray(commanded_speed)
+    return (cs > 1e-3) & (np.asarray(measured_speed) < frac * cs)
+
+
 def held_back(commanded_speed: Any, measured_speed: Any, contact_force: Any,
               frac: float = 0.2) -> Any:
-    """Held back without contact: moving at under ``frac`` of a (non-zero) commanded speed
-    with no contact force, i.e. stopped by the arm's reach or the workspace wall, not by a
-    solid. Scalars (the loop, step by step) or arrays (a trajectory, afterwards)."""
-    return ((np.asarray(commanded_speed) > 1e-3)
-            & (np.asarray(measured_speed) < frac * np.asarray(commanded_speed))
-            & (np.asarray(contact_force) < 1e-6))
+    """Held back without contact: :func:`stalled` with no contact force, i.e. stopped by
+    the arm's reach or the workspace wall, not by a solid. Scalars (the loop, step by
+    step) or arrays (a trajectory, afterwards)."""
+    return stalled(commanded_speed, measured_speed, frac) & (np.asarray(contact_force) < 1e-6)
 
 
 def pressed_sideways(command: Any, measured_speed: float, contact_force: float,
                      frac: float = 0.2, max_vertical: float = 0.5) -> bool:
-    """Stopped by a solid while pushing sideways: moving at under ``frac`` of a (non-zero)
-    commanded speed, with a contact force, and the command within 60 degrees of
-    horizontal (|v_z| < ``max_vertical`` |v|: pressing down onto the table is not this)."""
+    """Stopped by a solid while pushing sideways: :func:`stalled` with a contact force,
+    and the command within 60 degrees of horizontal (|v_z| < ``max_vertical`` |v|:
+    pressing down onto the table is not this)."""
     v = np.asarray(command, dtype=float)
     sp = float(np.linalg.norm(v))
-    return bool(sp > 1e-3 and measured_speed < frac * sp and contact_force > 1e-6
+    return bool(stalled(sp, measured_speed, frac) and contact_force > 1e-6
                 and abs(v[2]) < max_vertical * sp)
 
 
