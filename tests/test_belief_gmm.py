@@ -12,7 +12,7 @@ from sklearn.mixture import GaussianMixture
 
 from blindsearch.belief import fit_belief_gmm
 from blindsearch.belief.em import component_logpdf, weighted_em
-from blindsearch.belief.linalg3 import det3, inv3, max_eigval_sym3
+from blindsearch.belief.linalg3 import det3, inv3, max_eigval_sym3, sym3_quadform
 from blindsearch.belief.meanshift import weighted_mean_shift
 
 
@@ -25,6 +25,11 @@ def test_closed_form_3x3():
     assert np.allclose(det, np.linalg.det(s)) and np.allclose(det3(s), det)
     assert np.allclose(max_eigval_sym3(s), np.linalg.eigvalsh(s)[:, -1])
     assert np.allclose(max_eigval_sym3(np.eye(3)[None] * 2.0), 2.0)
+    d = rng.normal(size=(50, 3))
+    q, det6 = sym3_quadform(tuple(s[:, a, b] for a, b in
+                                  ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))), d)
+    assert np.allclose(q, np.einsum("pa,pab,pb->p", d, np.linalg.inv(s), d))
+    assert np.allclose(det6, np.linalg.det(s))
 
 
 def test_component_logpdf_matches_scipy():

@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from blindsearch.belief.linalg3 import det3, inv3
+from blindsearch.belief.linalg3 import det3, sym3_quadform
+
+_SYM3 = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
 
 
 def entropy_bounds(weights: np.ndarray, means: np.ndarray, covariances: np.ndarray
@@ -49,15 +51,16 @@ def entropy_bounds(weights: np.ndarray, means: np.ndarray, covariances: np.ndarr
     # N(mu_i; mu_j, S_i + S_j) is symmetric in (i, j): evaluate the upper triangle only.
     k = len(pi)
     iu, ju = np.triu_indices(k)
-    s = cov[iu] + cov[ju]  # (P, D, D)
     diff = mu[iu] - mu[ju]
     if d == 3:
-        sinv, sdet = inv3(s)
+        # the six unique entries of every S_i + S_j, as contiguous (P,) arrays
+        e6 = [np.ascontiguousarray(cov[:, a, b]) for a, b in _SYM3]
+        maha, sdet = sym3_quadform(tuple(e[iu] + e[ju] for e in e6), diff)
         slogdet = np.log(sdet)
     else:
-        sinv = np.linalg.inv(s)
+        s = cov[iu] + cov[ju]  # (P, D, D)
         slogdet = np.linalg.slogdet(s)[1]
-    maha = np.einsum("pa,pab,pb->p", diff, sinv, diff)
+        maha = np.einsum("pa,pab,pb->p", diff, np.linalg.inv(s), diff)
     logz = np.empty((k, k))
     logz[iu, ju] = -0.5 * (d * np.log(2.0 * np.pi) + slogdet + maha)
     logz[ju, iu] = logz[iu, ju]
