@@ -12,6 +12,8 @@ from blindsearch.belief import (
     entropy_bounds,
     fit_belief_gmm,
 )
+from blindsearch.belief.filter import sample_uniform_feasible
+from blindsearch.belief.models import TouchModel
 from blindsearch.scene import Scene
 
 
@@ -99,3 +101,27 @@ def test_fit_belief_gmm_and_entropy_on_two_clusters():
     assert np.allclose(mu[0], [0.1, 0.0, 0.03], atol=0.002)
     lo, hi = entropy_bounds(pi, mu, cov)
     assert lo <= hi
+
+
+@pytest.mark.parametrize("feature", ["edge", "surface", "air"])
+def test_redraw_pool_estimates_mean_likelihood(feature):
+    """The pool's estimate of Z = E_U[p(z | x)] (what the re-drawn particles carry) is
+    unbiased: its average over repeats matches a 400k-point plain Monte Carlo mean."""
+    scene = Scene.default()
+    z = {"edge": [0.0, 1.0, 0.0, 0.0], "surface": [0.0, 0.0, 1.0, 0.0],
+         "air": [0.0, 0.0, 0.0, 1.0]}[feature]
+    z = np.asarray(z)
+    rng = np.random.default_rng(1)
+    ref_pts = sample_uniform_feasible(scene, scene.workspace, 400_000, rng)
+    ref = float(np.mean(TouchModel(scene).likelihood(ref_pts, z)))
+    pf = ParticleFilter(scene, 1000, rng, redraw_pool=200)
+    est = []
+    for _ in range(300):
+        idx = np.arange(10)
+        pf._x[idx] = sample_uniform_feasible(scene, scene.workspace, 10, rng)
+        ll = TouchModel(scene).loglik(pf.particles, z)
+        est.append(np.exp(pf._importance_redraw(idx, ll, z)))
+        # the picks are where the observation is likely, and ll says so
+        assert np.allclose(ll[idx], TouchModel(scene).loglik(pf.particles[idx], z))
+    est = np.array(est)
+    assert abs(est.mean() - ref) < 4 * est.std() / np.sqrt(len(est)) + 0.01 * ref

@@ -97,3 +97,14 @@ def test_resample_move_filter_tracks_grid(scenario):
     # At the end (in the corner) both are tight and agree closely.
     (gm, gc), (pm, pc) = posts[-1], got[-1]
     assert np.all(np.abs(pm - gm) < 0.002)
+
+
+def test_importance_sampled_redraws_match_grid(scenario):
+    """Picking the re-drawn particles from a likelihood-weighted pool leaves the filter's
+    target unchanged: the same grid posterior, at the plain filter's tolerance."""
+    scene, moves, z, posts = scenario
+    got = _run(scene, moves, z, n_moves=0, redraw_pool=200)
+    for (gm, gc), (pm, pc) in zip(posts, got, strict=True):
+        assert np.all(np.abs(pm - gm) < 0.003), (pm, gm)
+        ratio = np.sqrt(np.diag(pc) / np.diag(gc))
+        assert np.all((ratio > 0.8) & (ratio < 1.3)), ratio

@@ -72,6 +72,13 @@ def sample_uniform_feasible(scene: Scene, box: Box, n: int, rng: np.random.Gener
     return out
 
 
+def _feasible_volume(scene: Scene, box: Box, n: int = 48) -> float:
+    """Feasible volume of ``box`` (m^3), counted on an n^3 midpoint grid (no randomness)."""
+    g = [(np.arange(n) + 0.5) / n * (box.hi[a] - box.lo[a]) + box.lo[a] for a in range(3)]
+    pts = np.stack(np.meshgrid(*g, indexing="ij"), axis=-1).reshape(-1, 3)
+    return float(np.prod(box.hi - box.lo) * max(np.mean(scene.feasible(pts)), 1.0 / n ** 3))
+
+
 def initial_particles(scene: Scene, n: int, rng: np.random.Generator,
                       init: Box | StartRegion | np.ndarray | None = None) -> np.ndarray:
     """Initial particles: uniform over the workspace (default), a Box, a StartRegion, or
@@ -130,6 +137,19 @@ class ParticleFilter:
         sensations are not exactly one-hot, so a particle in a wrong feature rarely sits
         exactly at the floor: against a 99 %-surface reading, a particle in the air scores
         1 - JSD = 0.04.
+    redraw_pool : int
+        Importance-sample the uniform re-draws (default 200; 0: plain re-draws). At each
+        update the ``uniform_fraction * N`` particles re-drawn at the last predict are
+        replaced by as many picks from a pool (themselves, ``redraw_pool / 2`` more
+        uniform points and ``redraw_pool / 2`` uniform points near the solids), in
+        proportion to ``p(z | x) U(x) / q(x)``, ``q`` the pool's mixture density; they then
+        carry the uniform component's posterior mass ``eps * Z``, ``Z`` the pool's
+        unbiased estimate of the mean likelihood over the workspace. The filter's target
+        is unchanged (the same transition kernel ``(1 - eps) N + eps U``, the same
+        posterior); only that component is represented where its posterior lies. Plain
+        re-draws mostly land where the observation rules them out (off the edge that is
+        felt) and die, which is why a false belief re-converged so rarely with 1 % of
+        N = 1000 (docs/belief.md).
     """
 
     def __init__(self, scene: Scene, n_particles: int = 1000,
@@ -139,13 +159,15 @@ class ParticleFilter:
                  resample_threshold: float = 0.5, resampler: str | Resampler = "systematic",
                  kernel: str = "epanechnikov", jitter_cap: float | None = 0.03,
                  n_moves: int = 2, uniform_fraction: float = 0.01,
-                 degeneracy_threshold: float = 0.1):
+                 degeneracy_threshold: float = 0.1, redraw_pool: int = 200):
         if n_particles < 2:
             raise ValueError("n_particles must be at least 2")
         if kernel not in KERNELS:
             raise ValueError(f"unknown kernel {kernel!r} (known: {', '.join(KERNELS)})")
         if not 0.0 <= uniform_fraction < 1.0:
             raise ValueError("uniform_fraction must be in [0, 1)")
+        if redraw_pool < 0:
+            raise ValueError("redraw_pool must be >= 0")
         self.scene = scene
         self.n = int(n_particles)
         self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
@@ -164,6 +186,8 @@ class ParticleFilter:
         self.n_uniform = int(round(self.uniform_fraction * self.n))
         if self.uniform_fraction > 0 and self.n_uniform == 0:
             self.n_uniform = 1
+        self.redraw_pool = int(redraw_pool)
+        self._shell: tuple[Box, float, float] | None = None
         self.reset(init)
 
     # ------------------------------------------------------------------ state
@@ -176,6 +200,7 @@ class ParticleFilter:
         self.n_steps = 0
         self.n_resample = 0
         self.n_reinit = 0
+        self._redrawn: np.ndarray | None = None
         self.resampled = False
         self.reinit = False
         self.acceptance = float("nan")
@@ -291,6 +316,7 @@ class ParticleFilter:
             self._x[idx] = sample_uniform_feasible(self.scene, self.scene.workspace, m,
                                                    self.rng)
             self._set_logw(logw)
+            self._redrawn = idx
 
     def update(self, sensation: Any) -> None:
         """Weight by the likelihood of ``sensation`` (4,), reinitialise on total degeneracy,
@@ -306,6 +332,10 @@ class ParticleFilter:
         self.resampled = False
         self.reinit = False
         ll = self.model.loglik(self._x, z)
+        redrawn, self._redrawn = self._redrawn, None
+        log_z = None
+        if self.redraw_pool > 0 and redrawn is not None:
+            log_z = self._importance_redraw(redrawn, ll, z)
         if not np.max(ll) > self.log_degeneracy:
             # Nobody explains the observation: the belief is wrong. Start again from a
             # uniform belief weighted by this observation.
@@ -318,10 +348,63 @@ class ParticleFilter:
                 logw = np.zeros(self.n)
         else:
             logw = self._logw + ll
+            if log_z is not None:
+                logw[redrawn] = self._logw[redrawn] + log_z
         self._set_logw(logw)
         self.ess_observed = self.ess
         if self.ess_observed < self.resample_threshold * self.n:
             self._resample_move(z)
+
+    def _redraw_proposal(self) -> tuple[Box | None, float, float]:
+        """The pool's second proposal: the solids' bounding box grown by twice the contact
+        distance (clipped to the workspace), where every contact sensation comes from;
+        with the feasible volumes of it and of the workspace (m^3, midpoint grid). None
+        (and volume 0) when that box misses the workspace."""
+        if self._shell is None:
+            sc = self.scene
+            ws = sc.workspace
+            lo = np.min([b.lo for b in sc.boxes], axis=0) - 2.0 * sc.contact_distance
+            hi = np.max([b.hi for b in sc.boxes], axis=0) + 2.0 * sc.contact_distance
+            lo, hi = np.maximum(lo, ws.lo), np.minimum(hi, ws.hi)
+            shell = Box.from_bounds(lo, hi) if np.all(hi > lo) else None
+            v_shell = _feasible_volume(sc, shell) if shell is not None else 0.0
+            self._shell = (shell, v_shell, _feasible_volume(sc, ws))
+        return self._shell
+
+    def _importance_redraw(self, idx: np.ndarray, ll: np.ndarray, z: np.ndarray) -> float:
+        """Replace the re-drawn particles ``idx`` by picks from a pool in proportion to
+        their importance weights (``ll`` updated in place); returns the log of the pool's
+        estimate of ``Z``, the mean likelihood over the workspace, which each pick then
+        carries (see ``redraw_pool``).
+
+        The pool is the re-drawn particles, ``redraw_pool / 2`` more uniform points and
+        ``redraw_pool / 2`` uniform points near the solids (where contact is felt); each
+        point's weight is ``p(z | x) U(x) / q(x)`` with ``q`` the pool's mixture density
+        (the deterministic-mixture estimator: unbiased for ``Z`` whatever is felt).
+        """
+        shell, v_shell, v_ws = self._redraw_proposal()
+        m = len(idx)
+        half = self.redraw_pool // 2 if shell is not None else 0
+        parts = [self._x[idx], sample_uniform_feasible(self.scene, self.scene.workspace,
+                                                       self.redraw_pool - half, self.rng)]
+        if half:
+            parts.append(sample_uniform_feasible(self.scene, shell, half, self.rng))
+        pool = np.vstack(parts)
+        pll = np.concatenate([ll[idx], self.model.loglik(pool[m:], z)])
+        lw = pll
+        if half:
+            a = (len(pool) - half) / len(pool)  # share of the pool drawn from U(workspace)
+            inside = np.all((pool >= shell.lo) & (pool <= shell.hi), axis=1)
+            q = a / v_ws + (1.0 - a) * inside / v_shell
+            lw = pll - np.log(v_ws * q)
+        log_z = _logsumexp(lw) - np.log(len(pool))
+        if not np.isfinite(log_z):
+            return float(log_z)
+        p = np.exp(lw - np.max(lw))
+        pick = self._resample(p / p.sum(), self.rng, m)
+        self._x[idx] = pool[pick]
+        ll[idx] = pll[pick]
+        return float(log_z)
 
     def _resample_move(self, z: np.ndarray) -> None:
         factors, lab = self._jitter_factors()

@@ -67,7 +67,7 @@ class BeliefSummary:
 
 
 _FILTER_KEYS = ("likelihood_floor", "resample_threshold", "resampler", "kernel", "jitter_cap",
-                "n_moves", "uniform_fraction", "model", "degeneracy_threshold")
+                "n_moves", "uniform_fraction", "model", "degeneracy_threshold", "redraw_pool")
 
 
 class BeliefTracker:
