@@ -340,3 +340,32 @@ def test_gmr_heads_back_to_the_table_when_believed_beside_it_below_the_top():
     off.reset(np.random.default_rng(0))
     v = off.velocity(FakeSummary(x_hat=beside_low, sigma_max=0.05), np.zeros(3))
     np.testing.assert_allclose(v / np.linalg.norm(v), down, atol=1e-9)
+
+
+def test_return_guard_margin_and_hysteresis():
+    """It starts 1 cm beyond the footprint (a tip touching the side face is not beside the
+    table) and holds until x̂ is back over the footprint or above the top, so a belief
+    wandering along a threshold does not switch it on and off."""
+    down = np.array([0.0, 0.0, -1.0])
+    c = make_controller("gmr", model=_one_component_policy(down), scene=SCENE)
+    c.reset(np.random.default_rng(0))
+    top, lo_y = SCENE.table_top, SCENE.table.lo[1]
+
+    def mode_at(y_out, z):
+        c.velocity(FakeSummary(x_hat=np.array([0.02, lo_y - y_out, z]), sigma_max=0.05),
+                   np.zeros(3))
+        return c.mode
+
+    assert mode_at(0.007, top - 0.03) == "gmr"  # touching the side face: not beside it
+    assert mode_at(0.015, top - 0.005) == "gmr"  # beside, but not yet 1 cm below the top
+    assert mode_at(0.015, top - 0.03) == "return"
+    # Back within the trigger's thresholds, still beside and below the top: holds.
+    assert mode_at(0.005, top - 0.005) == "return"
+    assert mode_at(-0.01, top - 0.005) == "gmr"  # over the footprint: released
+    assert c.n_returns == 1
+    assert mode_at(0.015, top - 0.03) == "return"
+    assert mode_at(0.015, top + 0.002) == "gmr"  # above the top: released
+    assert c.n_returns == 2
+    with pytest.raises(ValueError, match="return_margin"):
+        make_controller("gmr", model=_one_component_policy(down), scene=SCENE,
+                        return_margin=-0.01)

@@ -147,9 +147,12 @@ class GMRController(Controller):
         Pushed sideways against a solid without moving for ``lift_after`` seconds, lift
         straight up for ``lift_hold`` seconds (see :meth:`notify_pressed`); 0 disables.
     return_below : float or None
-        Believed off the table's footprint (by more than 2 cm) and more than this far
-        below its top, head for the goal instead of the policy (see :meth:`direction`);
-        None disables.
+        Believed off the table's footprint (by more than ``return_margin``) and more than
+        this far below its top, head for the goal instead of the policy until x̂ is back
+        over the footprint or above the top (see :meth:`_guard`); None disables.
+    return_margin : float
+        How far beyond the footprint x̂ must be for the return guard (default 1 cm, the
+        contact distance: a tip touching the side face is not beside the table).
     frame_offset : (3,) array
         Added to x̂ before the model is conditioned: the model's position frame relative to
         the table frame of the tip centre (e.g. a model learned from a tracked hand whose
@@ -161,7 +164,7 @@ class GMRController(Controller):
                  gmr_params: dict[str, Any] | None = None, blocked_after: float = 1.0,
                  blocked_hold: float = 10.0, frame_offset: Any = (0.0, 0.0, 0.0),
                  lift_after: float = 1.0, lift_hold: float = 1.0,
-                 return_below: float | None = 0.01) -> None:
+                 return_below: float | None = 0.01, return_margin: float = 0.01) -> None:
         super().__init__(scene, speed)
         self.model = model
         self.frame_offset = np.asarray(frame_offset, dtype=float).reshape(3)
@@ -179,6 +182,9 @@ class GMRController(Controller):
         self.lift_after = float(lift_after)
         self.lift_hold = float(lift_hold)
         self.return_below = None if return_below is None else float(return_below)
+        if return_margin < 0:
+            raise ValueError("return_margin must be >= 0")
+        self.return_margin = float(return_margin)
         self._policy = None
         self._clear_episode()
 
@@ -234,17 +240,23 @@ class GMRController(Controller):
             self._lift_until = self._t + self.lift_hold
             self.n_lifts += 1
 
-    def _off_table_and_low(self, x_hat: np.ndarray) -> bool:
-        """x̂ beside the table (2 cm beyond its footprint) and ``return_below`` under its
-        top: nothing there to find, and the demonstrations never went there."""
-        if self.return_below is None:
-            return False
+    def _beside_and_low(self, x_hat: np.ndarray, margin: float, below: float) -> bool:
+        """x̂ more than ``margin`` beyond the table's footprint and more than ``below``
+        under its top: nothing there to find, and the demonstrations never went there."""
         t = self.scene.table
-        out = np.any((x_hat[:2] < t.lo[:2] - 0.02) | (x_hat[:2] > t.hi[:2] + 0.02))
-        return bool(out and x_hat[2] < self.scene.table_top - self.return_below)
+        out = np.any((x_hat[:2] < t.lo[:2] - margin) | (x_hat[:2] > t.hi[:2] + margin))
+        return bool(out and x_hat[2] < self.scene.table_top - below)
 
     def _guard(self, summary: Any) -> np.ndarray | None:
-        """The direction of an active fallback (blocked, lift, return), or None."""
+        """The direction of an active fallback (blocked, lift, return), or None.
+
+        The return guard starts when x̂ is ``return_margin`` beyond the footprint and
+        ``return_below`` under the top and holds until x̂ is over the footprint or above
+        the top (hysteresis: with one threshold a belief wandering along it switched the
+        guard on and off up to 181 times a run). Heading for the goal from there moves
+        the tip inwards onto the side face (felt; then the lift guard takes it over the
+        top edge) rather than down beside the table to the workspace floor, where no touch
+        is felt and the belief was lost in 4 of 7 failed WAM runs (docs/control.md)."""
         x_hat = np.asarray(summary.x_hat, dtype=float)
         if self._t < self._lift_until:
             self.mode = "lift"
@@ -252,7 +264,12 @@ class GMRController(Controller):
         if self._t < self._fallback_until:
             self.mode = "blocked"
             return self.goal - x_hat
-        low = self._off_table_and_low(x_hat)
+        if self.return_below is None:
+            low = False
+        elif self._returning:
+            low = self._beside_and_low(x_hat, 0.0, 0.0)
+        else:
+            low = self._beside_and_low(x_hat, self.return_margin, self.return_below)
         if low and not self._returning:
             self.n_returns += 1
         self._returning = low
@@ -287,7 +304,7 @@ class GMRController(Controller):
                 "u_feature": self.u_feature, "gmr_params": self.gmr_params,
                 "blocked_after": self.blocked_after, "blocked_hold": self.blocked_hold,
                 "lift_after": self.lift_after, "lift_hold": self.lift_hold,
-                "return_below": self.return_below,
+                "return_below": self.return_below, "return_margin": self.return_margin,
                 "frame_offset": self.frame_offset.tolist()}
 
 
