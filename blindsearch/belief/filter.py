@@ -11,7 +11,9 @@ One step is :meth:`ParticleFilter.predict` then :meth:`ParticleFilter.update`:
    ``(1 - eps) N(x + d, sigma^2 I) + eps U(workspace)``: the randomly chosen particles
    that are replaced thin the old belief without biasing it, the others are rescaled to
    total weight ``1 - eps`` and the new ones share ``eps``. It is what lets a false
-   belief recover (method.md section 2).
+   belief recover (method.md section 2). With ``redraw_pool`` (default 200) the update
+   importance-samples these re-drawn particles from a pool where the observation is
+   likely, carrying the same posterior mass (see the class docstring).
 2. **update** adds the log-likelihood to the log-weights and normalises with
    log-sum-exp. If no particle explains the observation better than
    ``degeneracy_threshold`` (or every particle is infeasible), the belief is *totally
@@ -140,8 +142,8 @@ class ParticleFilter:
     redraw_pool : int
         Importance-sample the uniform re-draws (default 200; 0: plain re-draws). At each
         update the ``uniform_fraction * N`` particles re-drawn at the last predict are
-        replaced by as many picks from a pool (themselves, ``redraw_pool / 2`` more
-        uniform points and ``redraw_pool / 2`` uniform points near the solids), in
+        replaced by as many picks from a pool (themselves, ``redraw_pool / 2`` points
+        uniform over the workspace and ``redraw_pool / 2`` near the solids), in
         proportion to ``p(z | x) U(x) / q(x)``, ``q`` the pool's mixture density; they then
         carry the uniform component's posterior mass ``eps * Z``, ``Z`` the pool's
         unbiased estimate of the mean likelihood over the workspace. The filter's target
@@ -187,7 +189,7 @@ class ParticleFilter:
         if self.uniform_fraction > 0 and self.n_uniform == 0:
             self.n_uniform = 1
         self.redraw_pool = int(redraw_pool)
-        self._shell: tuple[Box, float, float] | None = None
+        self._shell: tuple[Box | None, float] | None = None
         self.reset(init)
 
     # ------------------------------------------------------------------ state
@@ -355,11 +357,11 @@ class ParticleFilter:
         if self.ess_observed < self.resample_threshold * self.n:
             self._resample_move(z)
 
-    def _redraw_proposal(self) -> tuple[Box | None, float, float]:
-        """The pool's second proposal: the solids' bounding box grown by twice the contact
-        distance (clipped to the workspace), where every contact sensation comes from;
-        with the feasible volumes of it and of the workspace (m^3, midpoint grid). None
-        (and volume 0) when that box misses the workspace."""
+    def _redraw_proposal(self) -> tuple[Box | None, float]:
+        """The pool's second box: the solids' bounding box grown by twice the contact
+        distance (clipped to the workspace), where every contact sensation comes from
+        (None when it misses the workspace); and the feasible volume of the workspace
+        (m^3, midpoint grid), the support of the uniform component."""
         if self._shell is None:
             sc = self.scene
             ws = sc.workspace
@@ -367,37 +369,42 @@ class ParticleFilter:
             hi = np.max([b.hi for b in sc.boxes], axis=0) + 2.0 * sc.contact_distance
             lo, hi = np.maximum(lo, ws.lo), np.minimum(hi, ws.hi)
             shell = Box.from_bounds(lo, hi) if np.all(hi > lo) else None
-            v_shell = _feasible_volume(sc, shell) if shell is not None else 0.0
-            self._shell = (shell, v_shell, _feasible_volume(sc, ws))
+            self._shell = (shell, _feasible_volume(sc, ws))
         return self._shell
 
     def _importance_redraw(self, idx: np.ndarray, ll: np.ndarray, z: np.ndarray) -> float:
         """Replace the re-drawn particles ``idx`` by picks from a pool in proportion to
         their importance weights (``ll`` updated in place); returns the log of the pool's
-        estimate of ``Z``, the mean likelihood over the workspace, which each pick then
-        carries (see ``redraw_pool``).
+        estimate of ``Z``, the mean likelihood over the feasible workspace, which each pick
+        then carries (see ``redraw_pool``).
 
-        The pool is the re-drawn particles, ``redraw_pool / 2`` more uniform points and
-        ``redraw_pool / 2`` uniform points near the solids (where contact is felt); each
-        point's weight is ``p(z | x) U(x) / q(x)`` with ``q`` the pool's mixture density
-        (the deterministic-mixture estimator: unbiased for ``Z`` whatever is felt).
+        The pool is the re-drawn particles (uniform over the feasible workspace F),
+        ``redraw_pool / 2`` points uniform over the workspace's box and ``redraw_pool / 2``
+        uniform over the box around the solids (where contact is felt), both without
+        rejection: an infeasible point has likelihood 0 and is never picked. Each point's
+        weight is ``p(z | x) U_F(x) / q(x)`` with ``q`` the pool's mixture density (the
+        deterministic-mixture estimator: unbiased for ``Z`` whatever is felt).
         """
-        shell, v_shell, v_ws = self._redraw_proposal()
+        shell, v_f = self._redraw_proposal()
+        ws = self.scene.workspace
         m = len(idx)
-        half = self.redraw_pool // 2 if shell is not None else 0
-        parts = [self._x[idx], sample_uniform_feasible(self.scene, self.scene.workspace,
-                                                       self.redraw_pool - half, self.rng)]
-        if half:
-            parts.append(sample_uniform_feasible(self.scene, shell, half, self.rng))
-        pool = np.vstack(parts)
-        pll = np.concatenate([ll[idx], self.model.loglik(pool[m:], z)])
-        lw = pll
-        if half:
-            a = (len(pool) - half) / len(pool)  # share of the pool drawn from U(workspace)
+        n_sh = self.redraw_pool // 2 if shell is not None else 0
+        n_ws = self.redraw_pool - n_sh
+        extra = self.rng.random((self.redraw_pool, 3))
+        extra[:n_ws] = ws.lo + extra[:n_ws] * (ws.hi - ws.lo)
+        if n_sh:
+            extra[n_ws:] = shell.lo + extra[n_ws:] * (shell.hi - shell.lo)
+        pool = np.vstack([self._x[idx], extra])
+        pll = np.concatenate([ll[idx], self.model.loglik(extra, z)])
+        n = len(pool)
+        # V_F q(x) at feasible x (the only ones with weight): the re-drawn particles'
+        # density 1/V_F, the workspace box's 1/V_ws, the solids' box's 1/V_sh inside it.
+        vq = m / n + (n_ws / n) * v_f / np.prod(ws.hi - ws.lo)
+        if n_sh:
             inside = np.all((pool >= shell.lo) & (pool <= shell.hi), axis=1)
-            q = a / v_ws + (1.0 - a) * inside / v_shell
-            lw = pll - np.log(v_ws * q)
-        log_z = _logsumexp(lw) - np.log(len(pool))
+            vq = vq + (n_sh / n) * inside * v_f / np.prod(shell.hi - shell.lo)
+        lw = pll - np.log(vq)
+        log_z = _logsumexp(lw) - np.log(n)
         if not np.isfinite(log_z):
             return float(log_z)
         p = np.exp(lw - np.max(lw))
