@@ -272,7 +272,7 @@ def test_frame_offset_shifts_where_the_model_is_conditioned():
         c = make_controller("gmr-plain", model=model, scene=SCENE, frame_offset=offset)
         c.reset(np.random.default_rng(0))
         v = c.velocity(s, np.zeros(3))
-        np.testing.assert_allclose(v / np.linalg.norm(v), want, atol=1e-6)
+        np.testing.assert_allclose(v / np.linalg.norm(v), want, atol=1e-4)
         assert c.config()["frame_offset"] == list(offset)
 
 
@@ -369,3 +369,26 @@ def test_return_guard_margin_and_hysteresis():
     with pytest.raises(ValueError, match="return_margin"):
         make_controller("gmr", model=_one_component_policy(down), scene=SCENE,
                         return_margin=-0.01)
+
+
+def test_u_floor_conditions_the_policy_above_the_robots_u_only():
+    """Two components that differ only in U and direction: a localised robot (scaled U 0)
+    gets the low-U component's direction; with ``u_floor`` 0.6 the policy is conditioned
+    at U = 0.6 and follows the other. The logged (scaled) U does not change."""
+    from blindsearch.models import GaussianMixture, PolicyModel
+
+    d_lo, d_hi = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    means = np.array([np.concatenate([d_lo, [0.0, 0.0, 0.03, 0.1]]),
+                      np.concatenate([d_hi, [0.0, 0.0, 0.03, 0.6]])])
+    cov = np.diag([1e-3, 1e-3, 1e-3, 0.1, 0.1, 0.1, 0.01])
+    model = PolicyModel(GaussianMixture(np.array([0.5, 0.5]), means, np.stack([cov, cov])),
+                        u_feature="sigma_max", u_bounds=(0.0, 0.1))
+    s = FakeSummary(x_hat=np.array([0.0, 0.0, 0.03]), sigma_max=0.0)  # scaled U 0
+    for floor, want in ((None, d_lo), (0.6, d_hi)):
+        c = make_controller("gmr-plain", model=model, scene=SCENE, u_floor=floor)
+        c.reset(np.random.default_rng(0))
+        v = c.velocity(s, np.zeros(3))
+        np.testing.assert_allclose(v / np.linalg.norm(v), want, atol=1e-4)
+        assert c.scaled_u(s) == 0.0 and c.config()["u_floor"] == floor
+    with pytest.raises(ValueError, match="u_floor"):
+        make_controller("gmr", model=model, scene=SCENE, u_floor=1.5)

@@ -80,6 +80,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-return", action="store_true",
                    help="gmr/hybrid: do not head for the goal when x̂ is beside the table "
                         "and below its top (default: do)")
+    p.add_argument("--u-floor", type=float, default=None, metavar="U",
+                   help="gmr/hybrid: condition the policy on max(rescaled U, U): a robot "
+                        "localises more tightly than the demonstrators, and below their "
+                        "data the conditional is decided by the tails of broad components "
+                        "(default: none; 0.2 is about their 10 %% quantile)")
     p.add_argument("--frame-offset", type=_vec3, default=(0.0, 0.0, 0.0), metavar="DX,DY,DZ",
                    help="gmr/hybrid: added to x̂ before the model is conditioned (m; the "
                         "model's frame relative to the fingertip's; default 0,0,0)")
@@ -118,7 +123,9 @@ def cmd_rollout(args: argparse.Namespace) -> int:
         params.update(temperature=args.temperature, blocked_after=args.blocked_after,
                       blocked_hold=args.blocked_hold, frame_offset=list(args.frame_offset),
                       lift_after=args.lift_after,
-                      return_below=None if args.no_return else 0.01)
+                      return_below=None if args.no_return else 0.01, u_floor=args.u_floor)
+        if args.u_floor is not None and not 0.0 <= args.u_floor <= 1.0:
+            raise BadInput("--u-floor must be in [0, 1]")
     if args.controller == "hybrid":
         params["threshold"] = args.hybrid_threshold
     teleport = None

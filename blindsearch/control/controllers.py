@@ -153,6 +153,12 @@ class GMRController(Controller):
     return_margin : float
         How far beyond the footprint x̂ must be for the return guard (default 1 cm, the
         contact distance: a tip touching the side face is not beside the table).
+    u_floor : float or None
+        Condition the policy on ``max(rescaled U, u_floor)`` (default None: no floor). The
+        robot's odometry is precise, so it localises more tightly than the demonstrators
+        and its U runs below their data; there the conditional is decided by the U tails
+        of a few broad, table-wide components and can point away from the goal 12 cm from
+        it (docs/control.md). The logged U and the hybrid's switch are not affected.
     frame_offset : (3,) array
         Added to x̂ before the model is conditioned: the model's position frame relative to
         the table frame of the tip centre (e.g. a model learned from a tracked hand whose
@@ -164,7 +170,8 @@ class GMRController(Controller):
                  gmr_params: dict[str, Any] | None = None, blocked_after: float = 1.0,
                  blocked_hold: float = 10.0, frame_offset: Any = (0.0, 0.0, 0.0),
                  lift_after: float = 1.0, lift_hold: float = 1.0,
-                 return_below: float | None = 0.01, return_margin: float = 0.01) -> None:
+                 return_below: float | None = 0.01, return_margin: float = 0.01,
+                 u_floor: float | None = None) -> None:
         super().__init__(scene, speed)
         self.model = model
         self.frame_offset = np.asarray(frame_offset, dtype=float).reshape(3)
@@ -185,6 +192,9 @@ class GMRController(Controller):
         if return_margin < 0:
             raise ValueError("return_margin must be >= 0")
         self.return_margin = float(return_margin)
+        if u_floor is not None and not 0.0 <= u_floor <= 1.0:
+            raise ValueError("u_floor must be in [0, 1]")
+        self.u_floor = None if u_floor is None else float(u_floor)
         self._policy = None
         self._clear_episode()
 
@@ -293,8 +303,12 @@ class GMRController(Controller):
             self.n_switches = self._switch_base + int(getattr(self._policy, "n_switches", 0))
             return g
         self.mode = self.name
+        raw = self.raw_u(summary)
+        if self.u_floor is not None:
+            lo, hi = self.model.u_bounds
+            raw = max(raw, lo + self.u_floor * (hi - lo))
         d = self._policy.direction(np.asarray(summary.x_hat, dtype=float) + self.frame_offset,
-                                   self.raw_u(summary), heading)
+                                   raw, heading)
         self.last_weights = getattr(self._policy, "last_weights", None)
         self.n_switches = self._switch_base + int(getattr(self._policy, "n_switches", 0))
         return d
@@ -305,6 +319,7 @@ class GMRController(Controller):
                 "blocked_after": self.blocked_after, "blocked_hold": self.blocked_hold,
                 "lift_after": self.lift_after, "lift_hold": self.lift_hold,
                 "return_below": self.return_below, "return_margin": self.return_margin,
+                "u_floor": self.u_floor,
                 "frame_offset": self.frame_offset.tolist()}
 
 
