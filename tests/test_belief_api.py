@@ -124,4 +124,5 @@ def test_redraw_pool_estimates_mean_likelihood(feature):
         # the picks are where the observation is likely, and ll says so
         assert np.allclose(ll[idx], TouchModel(scene).loglik(pf.particles[idx], z))
     est = np.array(est)
+    # 4 standard errors, plus 1 % for the feasible volume counted on a 48^3 grid
     assert abs(est.mean() - ref) < 4 * est.std() / np.sqrt(len(est)) + 0.01 * ref
