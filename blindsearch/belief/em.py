@@ -56,6 +56,24 @@ def component_logpdf(x: np.ndarray, means: np.ndarray, covariances: np.ndarray,
     return -0.5 * (3.0 * LOG_2PI + np.log(det)[None, :] + maha)
 
 
+def labelled_moments(x: np.ndarray, w: np.ndarray, lab: np.ndarray, k: int
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-label weighted mass (K,), mean (K, 3) and covariance (K, 3, 3) of points ``x``
+    (N, 3) with weights ``w`` (N,) and labels ``lab`` in [0, k) (empty labels: mass 0,
+    mean and covariance 0): the hard-assignment M-step, by ``bincount``."""
+    wk = np.bincount(lab, weights=w, minlength=k)
+    safe = np.maximum(wk, 1e-300)
+    mu = np.stack([np.bincount(lab, weights=w * x[:, a], minlength=k) for a in range(3)],
+                  axis=1) / safe[:, None]
+    d = x - mu[lab]
+    cov = np.empty((k, 3, 3))
+    for a in range(3):
+        for b in range(a, 3):
+            cov[:, a, b] = cov[:, b, a] = np.bincount(lab, weights=w * d[:, a] * d[:, b],
+                                                      minlength=k) / safe
+    return wk, mu, cov
+
+
 def weighted_em(x: np.ndarray, sample_weights: np.ndarray, weights: np.ndarray,
                 means: np.ndarray, covariances: np.ndarray, *, n_iter: int = 3,
                 reg_covar: float = 4e-6, tol: float = 0.0, min_weight: float = 0.0

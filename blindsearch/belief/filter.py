@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from blindsearch.belief.em import component_logpdf
+from blindsearch.belief.em import component_logpdf, labelled_moments
 from blindsearch.belief.kernels import KERNELS, jitter_matrix
 from blindsearch.belief.models import TouchModel
 from blindsearch.belief.resampling import Resampler, get_resampler
@@ -269,17 +269,8 @@ class ParticleFilter:
         k = len(pi)
         logp = component_logpdf(self._x, mu, cov) + np.log(np.maximum(pi, 1e-300))
         lab = np.argmax(logp, axis=1)
-        wk = np.bincount(lab, weights=w, minlength=k)
+        wk, _, s = labelled_moments(self._x, w, lab, k)
         w2k = np.bincount(lab, weights=w * w, minlength=k)
-        safe = np.maximum(wk, 1e-300)
-        m = np.stack([np.bincount(lab, weights=w * self._x[:, a], minlength=k)
-                      for a in range(3)], axis=1) / safe[:, None]
-        d = self._x - m[lab]
-        s = np.empty((k, 3, 3))
-        for a in range(3):
-            for b in range(a, 3):
-                s[:, a, b] = s[:, b, a] = np.bincount(lab, weights=w * d[:, a] * d[:, b],
-                                                      minlength=k) / safe
         # Too few distinct particles for a covariance: fall back to the component's own.
         n_eff = wk * wk / np.maximum(w2k, 1e-300)
         thin = n_eff < 5.0

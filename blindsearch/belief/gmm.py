@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.distance import cdist
 
-from blindsearch.belief.em import weighted_em
+from blindsearch.belief.em import labelled_moments, weighted_em
 from blindsearch.belief.meanshift import merge_points, weighted_mean_shift
 
 DEFAULT_BANDWIDTH = 0.03
@@ -244,16 +244,7 @@ def _cube_components(x: np.ndarray, w: np.ndarray, side: float, reg: float
     span = cell.max(axis=0) + 1
     _, lab = np.unique((cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2],
                        return_inverse=True)
-    k = int(lab.max()) + 1
-    wk = np.bincount(lab, weights=w, minlength=k)
-    mu = np.stack([np.bincount(lab, weights=w * x[:, a], minlength=k) for a in range(3)],
-                  axis=1) / wk[:, None]
-    d = x - mu[lab]
-    cov = np.empty((k, 3, 3))
-    for a in range(3):
-        for b in range(a, 3):
-            cov[:, a, b] = cov[:, b, a] = np.bincount(lab, weights=w * d[:, a] * d[:, b],
-                                                      minlength=k) / wk
+    wk, mu, cov = labelled_moments(x, w, lab, int(lab.max()) + 1)
     cov += reg * np.eye(3)
     order = np.argsort(-wk, kind="stable")
     return wk[order], mu[order], cov[order]
