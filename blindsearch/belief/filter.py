@@ -33,6 +33,7 @@ One step is :meth:`ParticleFilter.predict` then :meth:`ParticleFilter.update`:
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -74,8 +75,10 @@ def sample_uniform_feasible(scene: Scene, box: Box, n: int, rng: np.random.Gener
     return out
 
 
+@functools.lru_cache(maxsize=16)
 def _feasible_volume(scene: Scene, box: Box, n: int = 48) -> float:
-    """Feasible volume of ``box`` (m^3), counted on an n^3 midpoint grid (no randomness)."""
+    """Feasible volume of ``box`` (m^3), counted on an n^3 midpoint grid (no randomness).
+    Cached: it costs ~27 ms, and a reconstruction builds a filter per episode."""
     g = [(np.arange(n) + 0.5) / n * (box.hi[a] - box.lo[a]) + box.lo[a] for a in range(3)]
     pts = np.stack(np.meshgrid(*g, indexing="ij"), axis=-1).reshape(-1, 3)
     return float(np.prod(box.hi - box.lo) * max(np.mean(scene.feasible(pts)), 1.0 / n ** 3))
