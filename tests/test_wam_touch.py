@@ -146,6 +146,35 @@ def test_sliding_off_an_edge_feels_edge_then_side_then_air_below(arm, scene):
     assert info.tip[2] >= scene.workspace.lo[2] - 2e-3
 
 
+def test_the_contact_force_tells_a_side_face_from_the_top(arm, scene):
+    """The force vector the loop's wall guard reads (GMRController.notify_wall): sliding on
+    the top it is the normal plus friction (within 17 degrees of vertical); resting against
+    a side face below the rim, horizontal and pointing out of the table."""
+    from blindsearch.control.loop import against_wall
+
+    t = scene.table
+    top, y_edge = scene.table_top, t.hi[1]
+    _land(arm, scene, (0.0, 0.25))
+    on_top = [arm.command([0.0, 0.05, -0.02]) for _ in range(60)]  # 3 cm along the top
+    pressed = [i for i in on_top if i.contact_force > 0.5]
+    assert len(pressed) > 30
+    for i in pressed:
+        f = i.contact_force_vector
+        assert f[2] > 0.9 * np.linalg.norm(f), f  # pushes the tip up
+        assert against_wall(f) is None
+        assert np.linalg.norm(f) == pytest.approx(i.contact_force, rel=0.05)
+    # Over the rim and down the side face, pressing back towards the table.
+    _until(arm, [0.0, 0.05, -0.02], lambda i: i.tip[1] > y_edge + 0.0045, 200)
+    log = []
+    _until(arm, [0.0, -0.01, -0.05], lambda i: log.append(i) or i.tip[2] < t.lo[2] + 0.006, 200)
+    side = [i for i in log if t.lo[2] + 0.006 < i.tip[2] < top - 0.006 and i.contact_force > 0.5]
+    assert len(side) > 3
+    for i in side:
+        n = against_wall(i.contact_force_vector)
+        assert n is not None, i.contact_force_vector
+        assert n[1] > np.cos(np.radians(10.0)), n  # out of the +y face (friction tilts it)
+
+
 def test_reaching_a_corner_feels_corner_there(arm, scene):
     t = scene.table
     corner = np.array([t.hi[0], t.hi[1], scene.table_top])

@@ -26,7 +26,7 @@ Modelling choices (named parameters):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -51,6 +51,8 @@ class StepInfo:
         Joint angles (rad); NaN for a probe without joints.
     tip : ndarray (3,)
         True fingertip position at the end of the period (m).
+    contact_force_vector : ndarray (3,)
+        The contact force on the probe (N): the leash's pull, reversed.
     """
 
     sensation: np.ndarray
@@ -59,6 +61,7 @@ class StepInfo:
     odometry: np.ndarray
     q: np.ndarray
     tip: np.ndarray
+    contact_force_vector: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 _EPS = 1e-12
@@ -241,6 +244,8 @@ class PointProbe:
         in_contact = bool(hits) or float(self.scene.signed_distance(x1[None])[0]) <= (
             self.tip_radius + 1e-6)
         force = self.stiffness * n if in_contact else 0.0
+        # The solid holds the reference back: it pushes the tip against the leash.
+        force_vec = -self.stiffness * e if in_contact else np.zeros(3)
         odo = disp.copy()
         if self.odometry_noise > 0:
             odo += self.rng.normal(0.0, self.odometry_noise, 3)
@@ -251,4 +256,5 @@ class PointProbe:
             odometry=odo,
             q=self.q.copy(),
             tip=x1.copy(),
+            contact_force_vector=force_vec,
         )

@@ -310,6 +310,8 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
     pressed_for = 0.0
     notify_blocked = getattr(controller, "notify_blocked", None)
     notify_pressed = getattr(controller, "notify_pressed", None)
+    wall_for = 0.0
+    notify_wall = getattr(controller, "notify_wall", None)
     k = 0
     while not reached and t_now < time_budget - 1e-9:
         fresh = False
@@ -366,6 +368,11 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
         pressed_for = pressed_for + dt if pressed_sideways(v, on / dt, force) else 0.0
         if notify_pressed is not None:
             notify_pressed(pressed_for)
+        # Against a side face, below a rim (GMRController.notify_wall).
+        wall = against_wall(getattr(info, "contact_force_vector", None))
+        wall_for = wall_for + dt if wall is not None else 0.0
+        if notify_wall is not None:
+            notify_wall(wall_for, wall)
 
         tip = np.asarray(info.tip, dtype=float)
         row = rec[k]
@@ -439,6 +446,7 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
         "n_switches": int(getattr(controller, "n_switches", 0)),
         "n_blocked": int(getattr(controller, "n_blocked", 0)),
         "n_lifts": int(getattr(controller, "n_lifts", 0)),
+        "n_wall_lifts": int(getattr(controller, "n_wall_lifts", 0)),
         "n_returns": int(getattr(controller, "n_returns", 0)),
         "start": start_pos.tolist(),
         "start_region": region.name if region is not None else None,
@@ -547,6 +555,22 @@ def pressed_sideways(command: Any, measured_speed: float, contact_force: float,
     sp = float(np.linalg.norm(v))
     return bool(stalled(sp, measured_speed, frac) and contact_force > 1e-6
                 and abs(v[2]) < max_vertical * sp)
+
+
+def against_wall(force: Any, min_force: float = 0.5, max_vertical: float = 0.5
+                 ) -> np.ndarray | None:
+    """The outward horizontal unit normal of a side face the probe is pressed against,
+    or None: a contact force of at least ``min_force`` newtons within 60 degrees of
+    horizontal (|f_z| < ``max_vertical`` |f|). On the top the force is the normal plus
+    friction (coefficient 0.3): within 17 degrees of vertical."""
+    if force is None:
+        return None
+    f = np.asarray(force, dtype=float)
+    n = float(np.linalg.norm(f))
+    if not n >= min_force or abs(f[2]) >= max_vertical * n:
+        return None
+    h = f[:2] / float(np.hypot(f[0], f[1]))
+    return np.array([h[0], h[1], 0.0])
 
 
 def _blocked_time(traj: pd.DataFrame, rate: float, frac: float = 0.2) -> float:

@@ -47,7 +47,7 @@ Modelling choices (not in Barrett's table; documented in docs/wam.md)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -402,6 +402,9 @@ class StepInfo:
         Its largest value (N) at any simulation step of the period.
     tilt : float
         Probe tilt from vertical (rad) at the end of the period.
+    contact_force_vector : (3,) array
+        The net contact force on the probe (N, table frame) averaged over the period:
+        its direction tells a side face (horizontal) from the top (vertical, friction 0.3).
     """
 
     sensation: np.ndarray
@@ -412,6 +415,7 @@ class StepInfo:
     tip: np.ndarray
     contact_force_max: float = 0.0
     tilt: float = 0.0
+    contact_force_vector: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 class WamArm:
@@ -610,6 +614,7 @@ class WamArm:
         self._raw[:] = False
         f_sum = 0.0
         f_max = 0.0
+        fv_sum = np.zeros(3)
         for _ in range(self.n_substeps):
             mujoco.mj_step1(m, d)
             self.controller.compute(v)
@@ -638,6 +643,7 @@ class WamArm:
                     sign = 1.0 if (g2 == tip_g or g2 == probe_g) else -1.0
                     fw += sign * (self._f6[:3] @ d.contact.frame[i].reshape(3, 3))
                 f = math.sqrt(fw[0] * fw[0] + fw[1] * fw[1] + fw[2] * fw[2])
+                fv_sum += fw
             f_sum += f
             f_max = max(f_max, f)
         # MuJoCo resets a diverged simulation silently to the model's qpos0: refuse instead.
@@ -651,4 +657,5 @@ class WamArm:
         sensation, goal = self.touch.update(tip, self._raw, float(d.time))
         return StepInfo(sensation=sensation, goal_touched=goal,
                         contact_force=f_sum / self.n_substeps, odometry=self.odometer.take(),
-                        q=d.qpos.copy(), tip=tip, contact_force_max=f_max, tilt=self.tilt())
+                        q=d.qpos.copy(), tip=tip, contact_force_max=f_max, tilt=self.tilt(),
+                        contact_force_vector=fv_sum / self.n_substeps)
