@@ -317,6 +317,55 @@ def test_gmr_lifts_when_pushed_against_a_side_face_then_hands_back():
     assert c0.mode == "gmr" and c0.n_lifts == 0
 
 
+def test_against_wall_predicate():
+    from blindsearch.control.loop import against_wall
+
+    np.testing.assert_allclose(against_wall([-4.0, 0.0, 1.0]), [-1.0, 0.0, 0.0])  # near face
+    np.testing.assert_allclose(against_wall([3.0, 4.0, 0.0]), [0.6, 0.8, 0.0])
+    assert against_wall([0.3, 0.0, 1.0]) is None  # the top: normal + friction 0.3
+    assert against_wall([1.0, 0.0, 0.6]) is None  # 31 degrees above horizontal: not a wall
+    assert against_wall([0.2, 0.0, 0.0]) is None  # below min_force: a graze
+    assert against_wall(None) is None and against_wall(np.zeros(3)) is None
+
+
+def test_gmr_lifts_up_and_over_when_against_a_side_face_then_hands_back():
+    """Against the near side face (outward normal -x) for ``wall_after`` seconds, the
+    controller lifts for ``lift_hold`` seconds up and towards the face (+x, over the rim),
+    whatever the policy says, then follows the policy again; disabled, it never does."""
+    d = np.array([0.0, 1.0, 0.0])  # the policy slides along the face
+    model = _one_component_policy(d)
+    normal = np.array([-1.0, 0.0, 0.0])
+    c = make_controller("gmr", model=model, scene=SCENE, wall_after=0.5, lift_hold=1.0,
+                        over_rim=0.5)
+    c.reset(np.random.default_rng(0))
+    s = FakeSummary(x_hat=np.array([-0.255, 0.30, 0.022]), sigma_max=0.05)
+    dirs = []
+    for k in range(300):
+        c.advance(0.01)
+        c.notify_wall(0.01 * (k + 1) if c.mode != "lift" else 0.0,
+                      normal if c.mode != "lift" else None)
+        v = c.velocity(s, np.zeros(3))
+        dirs.append((c.mode, v / np.linalg.norm(v)))
+    modes = np.array([m for m, _ in dirs])
+    first = int(np.flatnonzero(modes == "lift")[0])
+    assert 45 <= first <= 55  # 0.5 s
+    lifted = [u for m, u in dirs[first:first + 100] if m == "lift"]
+    want = np.array([0.5, 0.0, 1.0]) / np.sqrt(1.25)
+    assert len(lifted) >= 95 and all(np.allclose(u, want) for u in lifted)
+    assert modes[first + 100] == "gmr" and np.allclose(dirs[first + 100][1], d, atol=1e-9)
+    assert c.n_wall_lifts >= 1 and c.n_lifts == c.n_wall_lifts
+    assert c.config()["wall_after"] == 0.5
+    # Touching a wall but not for long enough, or disabled: the policy.
+    for kw, secs in (({"wall_after": 0.5}, 0.3), ({"wall_after": 0.0}, 10.0)):
+        c0 = make_controller("gmr", model=model, scene=SCENE, **kw)
+        c0.reset(np.random.default_rng(0))
+        c0.notify_wall(secs, normal)
+        v = c0.velocity(s, np.zeros(3))
+        assert c0.mode == "gmr" and c0.n_lifts == 0 and np.allclose(v / np.linalg.norm(v), d)
+    with pytest.raises(ValueError):
+        make_controller("gmr", model=model, scene=SCENE, wall_after=-1.0)
+
+
 def test_gmr_heads_back_to_the_table_when_believed_beside_it_below_the_top():
     """x̂ beside the table and below its top: the policy (here: straight down) would take
     the tip to the floor; the controller heads for the goal instead. Over the table, or
@@ -390,5 +439,16 @@ def test_u_floor_conditions_the_policy_above_the_robots_u_only():
         v = c.velocity(s, np.zeros(3))
         np.testing.assert_allclose(v / np.linalg.norm(v), want, atol=1e-4)
         assert c.scaled_u(s) == 0.0 and c.config()["u_floor"] == floor
+    # "auto" (the default) takes the model's recorded floor; a model without one: none.
+    for recorded, want in ((0.6, d_hi), (None, d_lo)):
+        model.u_floor = recorded
+        for kw in ({}, {"u_floor": "auto"}):
+            c = make_controller("gmr-plain", model=model, scene=SCENE, **kw)
+            c.reset(np.random.default_rng(0))
+            v = c.velocity(s, np.zeros(3))
+            np.testing.assert_allclose(v / np.linalg.norm(v), want, atol=1e-4)
+            assert c.config()["u_floor"] == recorded
     with pytest.raises(ValueError, match="u_floor"):
         make_controller("gmr", model=model, scene=SCENE, u_floor=1.5)
+    with pytest.raises(ValueError, match="u_floor"):
+        make_controller("gmr", model=model, scene=SCENE, u_floor="max")

@@ -27,7 +27,7 @@ def a_model(k: int = 4, seed: int = 0) -> PolicyModel:
     cov = a @ a.transpose(0, 2, 1) + 0.01 * np.eye(7)
     return PolicyModel(GaussianMixture(w, mu, cov), u_feature="sigma_max",
                        u_bounds=(0.002, 0.25), scene_name="chambrier2013",
-                       provenance={"seed": 7, "data_sha256": "ab" * 32})
+                       provenance={"seed": 7, "data_sha256": "ab" * 32}, u_floor=0.21)
 
 
 @pytest.mark.parametrize("form", ["dir", "npz"])
@@ -41,8 +41,8 @@ def test_round_trip(tmp_path, form):
         np.testing.assert_array_equal(r.gmm.weights, m.gmm.weights)
         np.testing.assert_array_equal(r.gmm.means, m.gmm.means)
         np.testing.assert_array_equal(r.gmm.covariances, m.gmm.covariances)
-        assert (r.u_feature, r.u_bounds, r.scene_name, r.dims) == (
-            m.u_feature, m.u_bounds, m.scene_name, m.dims)
+        assert (r.u_feature, r.u_bounds, r.scene_name, r.dims, r.u_floor) == (
+            m.u_feature, m.u_bounds, m.scene_name, m.dims, m.u_floor)
         assert r.provenance == m.provenance
     # The same policy with the same seed gives the same directions from the reloaded model.
     p1 = DirectionConsistentGMR(m, rng=np.random.default_rng(1))
@@ -152,8 +152,22 @@ def test_header_defects(tmp_path):
     expect(json.dumps({k: v for k, v in h.items() if k != "scene_name"}),
            "field 'scene_name': missing field")
     expect(json.dumps({**h, "n_components": 5}), "field 'n_components'")
+    expect(json.dumps({**h, "u_floor": 1.5}), "field 'u_floor'")
+    expect(json.dumps({**h, "u_floor": "low"}), "field 'u_floor'")
     expect(json.dumps({**h, "arrays": {"file": "../x.npz"}}), "field 'arrays.file'")
     expect(json.dumps({**h, "arrays": {**h["arrays"], "sha256": "0" * 64}}), "SHA-256")
+
+
+def test_a_header_without_u_floor_loads_with_none(tmp_path):
+    """Models written before the field existed (and imported ones) have no floor."""
+    d = tmp_path / "m"
+    save(a_model(), d)
+    h = json.loads((d / "model.json").read_text())
+    assert h["u_floor"] == 0.21
+    (d / "model.json").write_text(json.dumps({k: v for k, v in h.items() if k != "u_floor"}))
+    assert load(d).u_floor is None
+    (d / "model.json").write_text(json.dumps({**h, "u_floor": None}))
+    assert load(d).u_floor is None
 
 
 def test_missing_and_garbage_files(tmp_path):

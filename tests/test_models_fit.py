@@ -90,6 +90,21 @@ def test_u_scaling_default_is_the_training_range_and_recorded(fitted, clustered)
     p = model.provenance
     assert p["seed"] == 3 and len(p["data_sha256"]) == 64 and p["n_triples"] == len(df)
     assert p["k_per_segment"] == TRUE_K
+    # The conditioning floor: the 10 % quantile of the rescaled training U, 10 % below it.
+    X, _, _ = training_matrix(df)
+    assert model.u_floor == report.u_floor == pytest.approx(np.quantile(X[:, 6], 0.1))
+    assert np.mean(X[:, 6] < model.u_floor) == pytest.approx(0.1, abs=2.0 / len(X))
+
+
+def test_u_floor_quantile_option(clustered):
+    df, _ = clustered
+    kw = dict(k_values=[1, 2], workers=1, seed=0, segmentation="none")
+    m0, _ = fit_policy(df, u_floor_quantile=None, **kw)
+    assert m0.u_floor is None
+    m1, _ = fit_policy(df, u_floor_quantile=0.0, **kw)
+    assert m1.u_floor == 0.0  # the training minimum: the default clip
+    with pytest.raises(BadInput, match="u_floor_quantile"):
+        fit_policy(df, u_floor_quantile=1.5, **kw)
 
 
 def test_patience_stops_the_sweep_past_a_clear_minimum():

@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from blindsearch.argtypes import unit_or_keyword
 from blindsearch.errors import BadInput
 
 CONTROLLERS = ("gmr", "gmr-plain", "greedy", "hybrid", "infogain")
@@ -20,6 +21,10 @@ def _vec3(text: str) -> tuple[float, float, float]:
     if len(vals) != 3:
         raise argparse.ArgumentTypeError(f"expected x,y,z (three numbers), got {text!r}")
     return vals  # type: ignore[return-value]
+
+
+def _u_floor(text: str) -> float | str | None:
+    return unit_or_keyword(text, ("auto", "none"))
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -77,14 +82,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--lift-after", type=float, default=1.0, metavar="S",
                    help="gmr/hybrid: after S seconds pushed sideways against a solid "
                         "without moving, lift straight up for 1 s (default 1; 0: never)")
+    p.add_argument("--wall-after", type=float, default=0.5, metavar="S",
+                   help="gmr/hybrid: after S seconds against a side face of the table "
+                        "(below its rim), lift up and over it for 1 s (default 0.5; 0: never)")
     p.add_argument("--no-return", action="store_true",
                    help="gmr/hybrid: do not head for the goal when x̂ is beside the table "
                         "and below its top (default: do)")
-    p.add_argument("--u-floor", type=float, default=None, metavar="U",
+    p.add_argument("--u-floor", type=_u_floor, default="auto", metavar="U",
                    help="gmr/hybrid: condition the policy on max(rescaled U, U): a robot "
                         "localises more tightly than the demonstrators, and below their "
                         "data the conditional is decided by the tails of broad components "
-                        "(default: none; 0.2 is about their 10 %% quantile)")
+                        "(default auto: the model's u_floor, the 10 %% quantile of its "
+                        "training U; none: no floor)")
     p.add_argument("--frame-offset", type=_vec3, default=(0.0, 0.0, 0.0), metavar="DX,DY,DZ",
                    help="gmr/hybrid: added to x̂ before the model is conditioned (m; the "
                         "model's frame relative to the fingertip's; default 0,0,0)")
@@ -118,14 +127,12 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     if args.controller in ("gmr", "gmr-plain", "hybrid"):
         if args.blocked_after < 0 or args.blocked_hold < 0:
             raise BadInput("--blocked-after and --blocked-hold must be >= 0")
-        if args.lift_after < 0:
-            raise BadInput("--lift-after must be >= 0")
+        if args.lift_after < 0 or args.wall_after < 0:
+            raise BadInput("--lift-after and --wall-after must be >= 0")
         params.update(temperature=args.temperature, blocked_after=args.blocked_after,
                       blocked_hold=args.blocked_hold, frame_offset=list(args.frame_offset),
-                      lift_after=args.lift_after,
+                      lift_after=args.lift_after, wall_after=args.wall_after,
                       return_below=None if args.no_return else 0.01, u_floor=args.u_floor)
-        if args.u_floor is not None and not 0.0 <= args.u_floor <= 1.0:
-            raise BadInput("--u-floor must be in [0, 1]")
     if args.controller == "hybrid":
         params["threshold"] = args.hybrid_threshold
     teleport = None

@@ -146,6 +146,11 @@ class GMRController(Controller):
     lift_after, lift_hold : float
         Pushed sideways against a solid without moving for ``lift_after`` seconds, lift
         straight up for ``lift_hold`` seconds (see :meth:`notify_pressed`); 0 disables.
+    wall_after, over_rim : float
+        Against a side face of the table (the contact force within 60 degrees of
+        horizontal) for ``wall_after`` seconds, lift for ``lift_hold`` seconds up and
+        towards the face (horizontal part ``over_rim`` of the vertical one): over the rim
+        (see :meth:`notify_wall`); ``wall_after = 0`` disables.
     return_below : float or None
         Believed off the table's footprint (by more than ``return_margin``) and more than
         this far below its top, head for the goal instead of the policy until x̂ is back
@@ -153,12 +158,14 @@ class GMRController(Controller):
     return_margin : float
         How far beyond the footprint x̂ must be for the return guard (default 1 cm, the
         contact distance: a tip touching the side face is not beside the table).
-    u_floor : float or None
-        Condition the policy on ``max(rescaled U, u_floor)`` (default None: no floor). The
-        robot's odometry is precise, so it localises more tightly than the demonstrators
-        and its U runs below their data; there the conditional is decided by the U tails
-        of a few broad, table-wide components and can point away from the goal 12 cm from
-        it (docs/control.md). The logged U and the hybrid's switch are not affected.
+    u_floor : float, "auto" or None
+        Condition the policy on ``max(rescaled U, u_floor)``. "auto" (default): the
+        model's ``u_floor`` (``blindsearch fit`` records the 10 % quantile of the training
+        U; an imported model has none: no floor); None: no floor. The robot's odometry is
+        precise, so it localises more tightly than the demonstrators and its U runs below
+        their data; there the conditional is decided by the U tails of a few broad,
+        table-wide components and can point away from the goal, or up, off the table
+        (docs/control.md). The logged U and the hybrid's switch are not affected.
     frame_offset : (3,) array
         Added to x̂ before the model is conditioned: the model's position frame relative to
         the table frame of the tip centre (e.g. a model learned from a tracked hand whose
@@ -171,7 +178,8 @@ class GMRController(Controller):
                  blocked_hold: float = 10.0, frame_offset: Any = (0.0, 0.0, 0.0),
                  lift_after: float = 1.0, lift_hold: float = 1.0,
                  return_below: float | None = 0.01, return_margin: float = 0.01,
-                 u_floor: float | None = None) -> None:
+                 u_floor: float | str | None = "auto", wall_after: float = 0.5,
+                 over_rim: float = 0.5) -> None:
         super().__init__(scene, speed)
         self.model = model
         self.frame_offset = np.asarray(frame_offset, dtype=float).reshape(3)
@@ -188,10 +196,18 @@ class GMRController(Controller):
             raise ValueError("lift_after and lift_hold must be >= 0")
         self.lift_after = float(lift_after)
         self.lift_hold = float(lift_hold)
+        if wall_after < 0 or over_rim < 0:
+            raise ValueError("wall_after and over_rim must be >= 0")
+        self.wall_after = float(wall_after)
+        self.over_rim = float(over_rim)
         self.return_below = None if return_below is None else float(return_below)
         if return_margin < 0:
             raise ValueError("return_margin must be >= 0")
         self.return_margin = float(return_margin)
+        if isinstance(u_floor, str):
+            if u_floor != "auto":
+                raise ValueError(f"u_floor must be a number, 'auto' or None, got {u_floor!r}")
+            u_floor = getattr(model, "u_floor", None)
         if u_floor is not None and not 0.0 <= u_floor <= 1.0:
             raise ValueError("u_floor must be in [0, 1]")
         self.u_floor = None if u_floor is None else float(u_floor)
@@ -204,9 +220,11 @@ class GMRController(Controller):
         self._t = 0.0
         self._fallback_until = -np.inf
         self._lift_until = -np.inf
+        self._lift_dir = np.array([0.0, 0.0, 1.0])
         self._returning = False
         self.n_blocked = 0
         self.n_lifts = 0
+        self.n_wall_lifts = 0
         self.n_returns = 0
 
     def reset(self, rng: np.random.Generator) -> None:
@@ -248,7 +266,28 @@ class GMRController(Controller):
         if (self.lift_after > 0 and self.lift_hold > 0 and seconds >= self.lift_after
                 and self._t >= self._lift_until):
             self._lift_until = self._t + self.lift_hold
+            self._lift_dir = np.array([0.0, 0.0, 1.0])
             self.n_lifts += 1
+
+    def notify_wall(self, seconds: float, normal: np.ndarray | None) -> None:
+        """The loop reports for how long the tip has been against a side face of a solid
+        (the contact force within 60 degrees of horizontal) and the face's outward
+        horizontal normal (the direction it pushes the tip). The tip is then beside the
+        table and below its top edge, a place the demonstrations never show: the synthetic
+        world rolls a hand pushed against a side face over the rim (docs/synth.md), and
+        a person lifts a finger up and over a ledge. Here the policy, which sees only
+        (x̂, U), can slide the tip to and fro along the face under the rim until the
+        time runs out (15 of 17 failures of one fit, docs/control.md). After
+        ``wall_after`` seconds the controller lifts for ``lift_hold`` seconds, up and
+        towards the face (``mode`` "lift"), then hands back."""
+        if (self.wall_after > 0 and self.lift_hold > 0 and normal is not None
+                and seconds >= self.wall_after and self._t >= self._lift_until):
+            n = np.asarray(normal, dtype=float)
+            d = np.array([-self.over_rim * n[0], -self.over_rim * n[1], 1.0])
+            self._lift_until = self._t + self.lift_hold
+            self._lift_dir = d / np.linalg.norm(d)
+            self.n_lifts += 1
+            self.n_wall_lifts += 1
 
     def _beside_and_low(self, x_hat: np.ndarray, margin: float, below: float) -> bool:
         """x̂ more than ``margin`` beyond the table's footprint and more than ``below``
@@ -270,7 +309,7 @@ class GMRController(Controller):
         x_hat = np.asarray(summary.x_hat, dtype=float)
         if self._t < self._lift_until:
             self.mode = "lift"
-            return np.array([0.0, 0.0, 1.0])
+            return self._lift_dir.copy()
         if self._t < self._fallback_until:
             self.mode = "blocked"
             return self.goal - x_hat
@@ -318,6 +357,7 @@ class GMRController(Controller):
                 "u_feature": self.u_feature, "gmr_params": self.gmr_params,
                 "blocked_after": self.blocked_after, "blocked_hold": self.blocked_hold,
                 "lift_after": self.lift_after, "lift_hold": self.lift_hold,
+                "wall_after": self.wall_after, "over_rim": self.over_rim,
                 "return_below": self.return_below, "return_margin": self.return_margin,
                 "u_floor": self.u_floor,
                 "frame_offset": self.frame_offset.tolist()}

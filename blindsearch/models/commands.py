@@ -15,6 +15,7 @@ import sys
 import warnings
 from pathlib import Path
 
+from blindsearch.argtypes import unit_or_keyword
 from blindsearch.errors import BadInput
 
 U_FEATURE_CHOICES = ("H_upper", "sigma_max", "H_lower")
@@ -28,6 +29,10 @@ def _bounds(text: str) -> tuple[float, float]:
     if not hi > lo:
         raise argparse.ArgumentTypeError(f"expected LO < HI, got {text!r}")
     return lo, hi
+
+
+def _quantile_or_none(text: str) -> float | None:
+    return unit_or_keyword(text, ("none",))  # type: ignore[return-value]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -57,6 +62,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="belief quantity used as U (default H_upper, the paper's)")
     p.add_argument("--u-bounds", type=_bounds, default=None, metavar="LO,HI",
                    help="raw U mapped to [0,1] (default: the training data's min,max)")
+    p.add_argument("--u-floor-quantile", type=_quantile_or_none, default=0.1, metavar="Q",
+                   help="record the Q quantile of the training U as the model's u_floor, "
+                        "the U the controllers condition on at least (default 0.1; none)")
     p.add_argument("--segmentation", default="air+heading",
                    help="segmentation rule: air+heading (default), air+table, none")
     p.add_argument("--max-iter", type=int, default=100, help="EM iterations per fit (100)")
@@ -139,13 +147,15 @@ def cmd_fit(args: argparse.Namespace) -> int:
         n_restarts_chosen=args.restarts, patience=args.patience,
         max_iter=args.max_iter, final_max_iter=args.final_max_iter, seed=args.seed,
         workers=workers, scene_name=scene_name, source=str(path),
-        provenance={"triples_file": str(path.resolve()), "triples_sha256": _sha256(path)})
+        provenance={"triples_file": str(path.resolve()), "triples_sha256": _sha256(path)},
+        u_floor_quantile=args.u_floor_quantile)
     config = {
         "command": "fit", "triples": str(path.resolve()), "out": str(args.out),
         "seed": args.seed, "workers": workers, "k_values": k_values, "n_init": args.n_init,
         "restarts": args.restarts, "patience": args.patience,
         "u_feature": args.u_feature, "u_bounds": list(report.u_bounds),
         "u_bounds_source": "given" if args.u_bounds else "training data min/max",
+        "u_floor_quantile": args.u_floor_quantile, "u_floor": report.u_floor,
         "segmentation": args.segmentation, "max_iter": args.max_iter,
         "final_max_iter": args.final_max_iter, "scene_name": scene_name,
     }

@@ -11,6 +11,7 @@ Layout. A model is saved either
 
 The JSON header holds: ``format`` ("blindsearch-policy-model"), ``format_version``,
 ``dims`` (names, in order), ``scene_name``, ``u_feature``, ``u_bounds``,
+``u_floor`` (optional: the rescaled U below which the training data is thin),
 ``n_components``, ``arrays`` (file name and SHA-256 of the ``.npz``, so a header never
 silently pairs with other arrays), ``software`` (versions) and ``provenance``
 (training-data hash, seed, options, repairs). The ``.npz`` holds ``weights`` (K,),
@@ -73,6 +74,7 @@ def model_header(model: PolicyModel, arrays_name: str, arrays_sha256: str) -> di
         "u_feature": model.u_feature,
         "u_bounds": list(model.u_bounds),
         "u_scaling": "U = (raw - u_bounds[0]) / (u_bounds[1] - u_bounds[0]), clipped to [0, 1]",
+        "u_floor": model.u_floor,
         "n_components": model.n_components,
         "arrays": {"file": arrays_name, "sha256": arrays_sha256},
         "software": _software(),
@@ -167,6 +169,11 @@ def load(path: str | Path) -> PolicyModel:
         raise BadInput(f"must be two finite numbers lo < hi, got {u_bounds}", header_path,
                        "field 'u_bounds'")
     scene_name = _field(header, "scene_name", header_path, str)
+    u_floor = header.get("u_floor")  # absent in older files: no floor
+    if u_floor is not None and (not isinstance(u_floor, int | float) or isinstance(u_floor, bool)
+                                or not 0.0 <= u_floor <= 1.0):
+        raise BadInput(f"must be a number in [0, 1] or null, got {u_floor!r}", header_path,
+                       "field 'u_floor'")
     provenance = header.get("provenance", {})
     if not isinstance(provenance, dict):
         raise BadInput("must be an object", header_path, "field 'provenance'")
@@ -190,7 +197,8 @@ def load(path: str | Path) -> PolicyModel:
                        f"{arr['weights'].shape[0]}", header_path, "field 'n_components'")
     gmm = validated_mixture(arr["weights"], arr["means"], arr["covariances"], arrays_path)
     return PolicyModel(gmm=gmm, u_feature=u_feature, u_bounds=(u_bounds[0], u_bounds[1]),
-                       dims=tuple(dims), scene_name=scene_name, provenance=provenance)
+                       dims=tuple(dims), scene_name=scene_name, provenance=provenance,
+                       u_floor=None if u_floor is None else float(u_floor))
 
 
 def _read_arrays(raw: bytes, path: Path) -> dict[str, np.ndarray]:

@@ -26,7 +26,12 @@ U. ``u_feature`` picks the belief quantity (``"H_upper"``, the paper's, or
 it is rescaled to [0, 1] with ``u_bounds``. Default bounds: the min and max of that
 quantity over the training triples -- the authors' min-max map, needing no scene
 constants (models may not depend on the scene), and recorded in the model so the policy
-applies exactly the same map; at run time values outside are clipped.
+applies exactly the same map; at run time values outside are clipped. The model also
+records ``u_floor``, the ``u_floor_quantile`` (default 10 %) quantile of the training U:
+below it the data is thin (1 % of the triples lie below about 0.1), and a robot, whose
+odometry is precise, localises below the demonstrators and would be conditioned where
+the mixture is decided by the U tails of a few broad components (docs/control.md); the
+controllers condition on ``max(U, u_floor)`` by default.
 
 Guarantee. The final model's log-likelihood is at least the concatenated initialisation's:
 EM does not decrease it, and if numerical regularisation ever made it do so the
@@ -121,6 +126,7 @@ class FitReport:
     n_dropped: int
     u_feature: str
     u_bounds: tuple[float, float]
+    u_floor: float | None
     segmentation: str
     segments: list[SegmentFit]
     skipped_segments: dict[str, int]
@@ -254,7 +260,8 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
                patience: int | None = 10, min_segment_size: int = 50, seed: int = 0,
                workers: int | None = 1,
                scene_name: str = "", source: str | None = None,
-               provenance: dict[str, Any] | None = None) -> tuple[PolicyModel, FitReport]:
+               provenance: dict[str, Any] | None = None,
+               u_floor_quantile: float | None = 0.1) -> tuple[PolicyModel, FitReport]:
     """Fit the policy GMM to training triples (contract-2 columns).
 
     Parameters
@@ -295,12 +302,18 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
         Worker processes for the sweep (None: all cores).
     scene_name, source : recorded in the model / used in error messages.
     provenance : extra fields for the model's provenance.
+    u_floor_quantile : float or None
+        The model's ``u_floor`` is this quantile of the training triples' rescaled U
+        (default 0.1); None: no floor.
 
     Returns
     -------
     (PolicyModel, FitReport)
     """
     t_start = time.perf_counter()
+    if u_floor_quantile is not None and not 0.0 <= u_floor_quantile <= 1.0:
+        raise BadInput(f"u_floor_quantile must be in [0, 1], got {u_floor_quantile}", source,
+                       "option u_floor_quantile")
     X, keep, u_bounds = training_matrix(triples, u_feature, u_bounds, source)
     if callable(segmentation):
         rule, seg_name = segmentation, getattr(segmentation, "__name__", "custom")
@@ -441,11 +454,15 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
                     "final_tol": final_tol, "min_segment_size": min_segment_size},
         **(provenance or {}),
     }
+    u_floor = None
+    if u_floor_quantile is not None:
+        u_floor = float(np.clip(np.quantile(X[:, 6], u_floor_quantile), 0.0, 1.0))
     model = PolicyModel(gmm=final_gmm, u_feature=u_feature, u_bounds=u_bounds, dims=DIMS,
-                        scene_name=scene_name, provenance=prov)
+                        scene_name=scene_name, provenance=prov, u_floor=u_floor)
     report = FitReport(
         n_triples=int(X.shape[0]), n_dropped=int((~keep).sum()), u_feature=u_feature,
-        u_bounds=u_bounds, segmentation=seg_name, segments=segments, skipped_segments=skipped,
+        u_bounds=u_bounds, u_floor=u_floor, segmentation=seg_name, segments=segments,
+        skipped_segments=skipped,
         total_k=final_gmm.n_components, log_likelihood_init=ll_init,
         log_likelihood_final=ll_final, final_n_iter=int(final.n_iter_),
         final_converged=bool(final.converged_), final_em_kept_init=kept_init,

@@ -41,6 +41,11 @@ class PolicyModel:
         Dimension names (always :data:`DIMS` for a policy).
     scene_name : str
         The scene the demonstrations were recorded in (positions are in its table frame).
+    u_floor : float or None
+        Rescaled U below which the training data is thin (``blindsearch fit``: the 10 %
+        quantile of the training triples' U). The controllers condition on
+        ``max(U, u_floor)`` by default (``GMRController``); None (e.g. an imported model):
+        no floor.
     provenance : dict
         Where the model came from (data hash, seed, software version, repairs, ...).
     """
@@ -51,6 +56,7 @@ class PolicyModel:
     dims: tuple[str, ...] = DIMS
     scene_name: str = ""
     provenance: dict[str, Any] = field(default_factory=dict)
+    u_floor: float | None = None
 
     def __post_init__(self) -> None:
         lo, hi = (float(v) for v in self.u_bounds)
@@ -60,6 +66,11 @@ class PolicyModel:
         self.dims = tuple(self.dims)
         if self.gmm.n_dims != len(self.dims):
             raise ValueError(f"the mixture is {self.gmm.n_dims}-D but dims has {len(self.dims)}")
+        if self.u_floor is not None:
+            f = float(self.u_floor)
+            if not 0.0 <= f <= 1.0:
+                raise ValueError(f"u_floor must be in [0, 1] or None, got {self.u_floor}")
+            self.u_floor = f
         if self.u_feature not in U_FEATURES:
             raise ValueError(f"u_feature must be one of {U_FEATURES}, got {self.u_feature!r}")
 

@@ -1,0 +1,21 @@
+"""argparse value types shared by the subcommands."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def unit_or_keyword(text: str, keywords: tuple[str, ...] = ("none",)) -> float | str | None:
+    """A number in [0, 1], or one of ``keywords`` ("none" gives None, others themselves)."""
+    low = text.strip().lower()
+    if low in keywords:
+        return None if low == "none" else low
+    words = " or ".join(repr(k) for k in keywords)
+    try:
+        q = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1] or {words}, got "
+                                         f"{text!r}") from None
+    if not 0.0 <= q <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}")
+    return q
