@@ -32,6 +32,7 @@ Choices (named parameters of :func:`run_episode`):
 
 from __future__ import annotations
 
+import math
 import time as _time
 from dataclasses import dataclass, field
 from typing import Any
@@ -565,12 +566,14 @@ def against_wall(force: Any, min_force: float = 0.5, max_vertical: float = 0.5
     friction (coefficient 0.3): within 17 degrees of vertical."""
     if force is None:
         return None
-    f = np.asarray(force, dtype=float)
-    n = float(np.linalg.norm(f))
-    if not n >= min_force or abs(f[2]) >= max_vertical * n:
+    # Scalar arithmetic: this runs every control period.
+    fx, fy, fz = (float(v) for v in force)
+    h2 = fx * fx + fy * fy
+    n2 = h2 + fz * fz
+    if not n2 >= min_force * min_force or fz * fz >= max_vertical * max_vertical * n2:
         return None
-    h = f[:2] / float(np.hypot(f[0], f[1]))
-    return np.array([h[0], h[1], 0.0])
+    h = math.sqrt(h2)
+    return np.array([fx / h, fy / h, 0.0])
 
 
 def _blocked_time(traj: pd.DataFrame, rate: float, frac: float = 0.2) -> float:
