@@ -366,6 +366,39 @@ def test_gmr_lifts_up_and_over_when_against_a_side_face_then_hands_back():
         make_controller("gmr", model=model, scene=SCENE, wall_after=-1.0)
 
 
+def test_gmr_goes_down_after_feeling_nothing_for_air_after_seconds_over_the_table():
+    """The policy says up; nothing felt for ``air_after`` seconds with x̂ over the table:
+    straight down until something is felt, counted once per descent; not with x̂ beside
+    the table, nor below its top, nor when disabled."""
+    d = np.array([0.0, 0.0, 1.0])
+    model = _one_component_policy(d)
+    c = make_controller("gmr", model=model, scene=SCENE, air_after=5.0)
+    c.reset(np.random.default_rng(0))
+    over = FakeSummary(x_hat=np.array([-0.2, -0.05, 0.05]), sigma_max=0.05)
+    modes = []
+    for k in range(800):  # 8 s in the air, then a touch at 6 s and air again
+        c.advance(0.01)
+        c.notify_air(0.01 * (k + 1) if k < 600 else 0.01 * (k - 600))
+        v = c.velocity(over, np.zeros(3))
+        modes.append(c.mode)
+        if c.mode == "descend":
+            np.testing.assert_allclose(v / np.linalg.norm(v), [0.0, 0.0, -1.0])
+        else:
+            np.testing.assert_allclose(v / np.linalg.norm(v), d, atol=1e-9)
+    modes = np.array(modes)
+    assert np.all(modes[:499] == "gmr") and np.all(modes[499:600] == "descend")
+    assert np.all(modes[600:] == "gmr")  # touched: back to the policy (and 2 s of air < 5)
+    assert c.n_descents == 1 and c.config()["air_after"] == 5.0
+    beside = FakeSummary(x_hat=np.array([-0.30, 0.0, 0.05]), sigma_max=0.05)
+    below = FakeSummary(x_hat=np.array([-0.2, 0.0, 0.02]), sigma_max=0.05)
+    for s, kw in ((beside, {}), (below, {}), (over, {"air_after": 0.0})):
+        c0 = make_controller("gmr", model=model, scene=SCENE, return_below=None, **kw)
+        c0.reset(np.random.default_rng(0))
+        c0.notify_air(60.0)
+        c0.velocity(s, np.zeros(3))
+        assert c0.mode == "gmr" and c0.n_descents == 0
+
+
 def test_gmr_heads_back_to_the_table_when_believed_beside_it_below_the_top():
     """x̂ beside the table and below its top: the policy (here: straight down) would take
     the tip to the floor; the controller heads for the goal instead. Over the table, or

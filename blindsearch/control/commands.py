@@ -85,6 +85,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--wall-after", type=float, default=0.5, metavar="S",
                    help="gmr/hybrid: after S seconds against a side face of the table "
                         "(below its rim), lift up and over it for 1 s (default 0.5; 0: never)")
+    p.add_argument("--air-after", type=float, default=5.0, metavar="S",
+                   help="gmr/hybrid: after S seconds without touching anything while x̂ is "
+                        "over the table, go straight down until touching (default 5; 0: never)")
     p.add_argument("--no-return", action="store_true",
                    help="gmr/hybrid: do not head for the goal when x̂ is beside the table "
                         "and below its top (default: do)")
@@ -127,11 +130,12 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     if args.controller in ("gmr", "gmr-plain", "hybrid"):
         if args.blocked_after < 0 or args.blocked_hold < 0:
             raise BadInput("--blocked-after and --blocked-hold must be >= 0")
-        if args.lift_after < 0 or args.wall_after < 0:
-            raise BadInput("--lift-after and --wall-after must be >= 0")
+        if args.lift_after < 0 or args.wall_after < 0 or args.air_after < 0:
+            raise BadInput("--lift-after, --wall-after and --air-after must be >= 0")
         params.update(temperature=args.temperature, blocked_after=args.blocked_after,
                       blocked_hold=args.blocked_hold, frame_offset=list(args.frame_offset),
                       lift_after=args.lift_after, wall_after=args.wall_after,
+                      air_after=args.air_after,
                       return_below=None if args.no_return else 0.01, u_floor=args.u_floor)
     if args.controller == "hybrid":
         params["threshold"] = args.hybrid_threshold

@@ -151,6 +151,10 @@ class GMRController(Controller):
         horizontal) for ``wall_after`` seconds, lift for ``lift_hold`` seconds up and
         towards the face (horizontal part ``over_rim`` of the vertical one): over the rim
         (see :meth:`notify_wall`); ``wall_after = 0`` disables.
+    air_after : float
+        Nothing felt for ``air_after`` seconds while x̂ is over the table's footprint and
+        above its top: go straight down until something is felt (see :meth:`notify_air`);
+        0 disables.
     return_below : float or None
         Believed off the table's footprint (by more than ``return_margin``) and more than
         this far below its top, head for the goal instead of the policy until x̂ is back
@@ -179,7 +183,7 @@ class GMRController(Controller):
                  lift_after: float = 1.0, lift_hold: float = 1.0,
                  return_below: float | None = 0.01, return_margin: float = 0.01,
                  u_floor: float | str | None = "auto", wall_after: float = 0.5,
-                 over_rim: float = 0.5) -> None:
+                 over_rim: float = 0.5, air_after: float = 5.0) -> None:
         super().__init__(scene, speed)
         self.model = model
         self.frame_offset = np.asarray(frame_offset, dtype=float).reshape(3)
@@ -200,6 +204,9 @@ class GMRController(Controller):
             raise ValueError("wall_after and over_rim must be >= 0")
         self.wall_after = float(wall_after)
         self.over_rim = float(over_rim)
+        if air_after < 0:
+            raise ValueError("air_after must be >= 0")
+        self.air_after = float(air_after)
         self.return_below = None if return_below is None else float(return_below)
         if return_margin < 0:
             raise ValueError("return_margin must be >= 0")
@@ -222,6 +229,9 @@ class GMRController(Controller):
         self._lift_until = -np.inf
         self._lift_dir = np.array([0.0, 0.0, 1.0])
         self._returning = False
+        self._air_for = 0.0
+        self._descending = False
+        self.n_descents = 0
         self.n_blocked = 0
         self.n_lifts = 0
         self.n_wall_lifts = 0
@@ -289,6 +299,16 @@ class GMRController(Controller):
             self.n_lifts += 1
             self.n_wall_lifts += 1
 
+    def notify_air(self, seconds: float) -> None:
+        """The loop reports for how long nothing has been felt (the sensation says air and
+        there is no contact force). Over the table the demonstrations never hover: in the
+        air they go down until they touch (docs/synth.md, ``descend``). A learned field can
+        hold a limit cycle a few centimetres above the top (3 of 8 failures of one fit,
+        docs/control.md); after ``air_after`` seconds with x̂ over the footprint and above
+        the top the controller goes straight down (``mode`` "descend") until something is
+        felt."""
+        self._air_for = float(seconds)
+
     def _beside_and_low(self, x_hat: np.ndarray, margin: float, below: float) -> bool:
         """x̂ more than ``margin`` beyond the table's footprint and more than ``below``
         under its top: nothing there to find, and the demonstrations never went there."""
@@ -313,6 +333,16 @@ class GMRController(Controller):
         if self._t < self._fallback_until:
             self.mode = "blocked"
             return self.goal - x_hat
+        t = self.scene.table
+        over = bool(np.all((x_hat[:2] >= t.lo[:2]) & (x_hat[:2] <= t.hi[:2]))
+                    and x_hat[2] > self.scene.table_top)
+        if self.air_after > 0 and self._air_for >= self.air_after and over:
+            if not self._descending:
+                self.n_descents += 1
+            self._descending = True
+            self.mode = "descend"
+            return np.array([0.0, 0.0, -1.0])
+        self._descending = False
         if self.return_below is None:
             low = False
         elif self._returning:
@@ -358,6 +388,7 @@ class GMRController(Controller):
                 "blocked_after": self.blocked_after, "blocked_hold": self.blocked_hold,
                 "lift_after": self.lift_after, "lift_hold": self.lift_hold,
                 "wall_after": self.wall_after, "over_rim": self.over_rim,
+                "air_after": self.air_after,
                 "return_below": self.return_below, "return_margin": self.return_margin,
                 "u_floor": self.u_floor,
                 "frame_offset": self.frame_offset.tolist()}

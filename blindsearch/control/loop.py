@@ -313,6 +313,8 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
     notify_pressed = getattr(controller, "notify_pressed", None)
     wall_for = 0.0
     notify_wall = getattr(controller, "notify_wall", None)
+    air_for = 0.0
+    notify_air = getattr(controller, "notify_air", None)
     k = 0
     while not reached and t_now < time_budget - 1e-9:
         fresh = False
@@ -374,6 +376,10 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
         wall_for = wall_for + dt if wall is not None else 0.0
         if notify_wall is not None:
             notify_wall(wall_for, wall)
+        # Nothing felt (GMRController.notify_air).
+        air_for = air_for + dt if (info.sensation[3] > 0.5 and force < 1e-6) else 0.0
+        if notify_air is not None:
+            notify_air(air_for)
 
         tip = np.asarray(info.tip, dtype=float)
         row = rec[k]
@@ -448,6 +454,7 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
         "n_blocked": int(getattr(controller, "n_blocked", 0)),
         "n_lifts": int(getattr(controller, "n_lifts", 0)),
         "n_wall_lifts": int(getattr(controller, "n_wall_lifts", 0)),
+        "n_descents": int(getattr(controller, "n_descents", 0)),
         "n_returns": int(getattr(controller, "n_returns", 0)),
         "start": start_pos.tolist(),
         "start_region": region.name if region is not None else None,
