@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 
 import numpy as np
@@ -76,8 +77,25 @@ def test_cli_rollout_runs_and_rejects_bad_input(tmp_path, capsys):
                  "--start", "0,0,0"]) == 2
     # a model path that does not exist
     assert main(["rollout", str(tmp_path / "nope"), "--out", str(tmp_path / "z")]) == 2
-    for name in ("x", "y", "z"):
+    # --u-floor: auto, none or a number in [0, 1]; anything else is bad input (exit 2)
+    for bad in ("1.5", "max"):
+        with pytest.raises(SystemExit) as e:
+            main(["rollout", "--controller", "greedy", "--out", str(tmp_path / "w"),
+                  "--u-floor", bad])
+        assert e.value.code == 2
+        assert "--u-floor" in capsys.readouterr().err
+    for name in ("x", "y", "z", "w"):
         assert not (tmp_path / name).exists()
+
+
+def test_unit_or_keyword():
+    from blindsearch.argtypes import unit_or_keyword
+
+    assert unit_or_keyword("0.25") == 0.25 and unit_or_keyword("none") is None
+    assert unit_or_keyword("Auto", ("auto", "none")) == "auto"
+    for bad in ("-0.1", "1.01", "auto", "nan"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            unit_or_keyword(bad)
 
 
 def test_failure_breakdown_counts_failed_runs_only():
