@@ -242,7 +242,13 @@ def test_gmr_falls_back_to_the_goal_when_the_arm_is_held_back():
     held = tr.iloc[first:first + 95]  # the 1 s hold (minus the loop's one-period lag)
     assert (held["mode"] == "blocked").all()
     v = held[["vx", "vy", "vz"]].to_numpy()
-    to_goal = SCENE.goal_center - held[["bx", "by", "bz"]].to_numpy()
+    # towards the goal's footprint on the table's top (fallback_on_top, the default)
+    target = np.r_[SCENE.goal_center[:2], SCENE.table_top]
+    np.testing.assert_allclose(c.fallback_target, target)
+    c1 = make_controller("gmr", model=model, scene=SCENE, fallback_on_top=False)
+    np.testing.assert_allclose(c1.fallback_target, SCENE.goal_center)
+    assert c1.config()["fallback_on_top"] is False
+    to_goal = target - held[["bx", "by", "bz"]].to_numpy()
     cos = np.sum(v * to_goal, axis=1) / np.linalg.norm(v, axis=1) / np.linalg.norm(
         to_goal, axis=1)
     assert np.all(cos > 0.999)
@@ -410,7 +416,7 @@ def test_gmr_heads_back_to_the_table_when_believed_beside_it_below_the_top():
     top = SCENE.table_top
     beside_low = np.array([0.02, SCENE.table.lo[1] - 0.05, top - 0.03])
     v = c.velocity(FakeSummary(x_hat=beside_low, sigma_max=0.05), np.zeros(3))
-    want = SCENE.goal_center - beside_low
+    want = SCENE.goal_center - beside_low  # the block's centre: over the rim
     np.testing.assert_allclose(v / np.linalg.norm(v), want / np.linalg.norm(want), atol=1e-9)
     assert c.mode == "return" and c.n_returns == 1
     for x in (np.array([0.0, 0.0, top - 0.03]),  # over the footprint (under the table)

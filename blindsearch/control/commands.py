@@ -88,6 +88,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--air-after", type=float, default=5.0, metavar="S",
                    help="gmr/hybrid: after S seconds without touching anything while x̂ is "
                         "over the table, go straight down until touching (default 5; 0: never)")
+    p.add_argument("--fallback-at-centre", action="store_true",
+                   help="gmr/hybrid: the blocked fallback heads for the block's centre "
+                        "(default: its footprint on the table's top, so the tip slides on "
+                        "the top and keeps feeling it)")
     p.add_argument("--no-return", action="store_true",
                    help="gmr/hybrid: do not head for the goal when x̂ is beside the table "
                         "and below its top (default: do)")
@@ -135,7 +139,7 @@ def cmd_rollout(args: argparse.Namespace) -> int:
         params.update(temperature=args.temperature, blocked_after=args.blocked_after,
                       blocked_hold=args.blocked_hold, frame_offset=list(args.frame_offset),
                       lift_after=args.lift_after, wall_after=args.wall_after,
-                      air_after=args.air_after,
+                      air_after=args.air_after, fallback_on_top=not args.fallback_at_centre,
                       return_below=None if args.no_return else 0.01, u_floor=args.u_floor)
     if args.controller == "hybrid":
         params["threshold"] = args.hybrid_threshold

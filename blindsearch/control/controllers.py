@@ -151,6 +151,13 @@ class GMRController(Controller):
         horizontal) for ``wall_after`` seconds, lift for ``lift_hold`` seconds up and
         towards the face (horizontal part ``over_rim`` of the vertical one): over the rim
         (see :meth:`notify_wall`); ``wall_after = 0`` disables.
+    fallback_on_top : bool
+        The blocked fallback heads for the goal's footprint on the table's top (default)
+        rather than for the block's centre, 1.25 cm above it: a tip flying at the centre's
+        height over the top is at the contact distance, where the touch is half surface,
+        half air, and in 6 of 7 failed WAM runs the belief jumped to another hypothesis
+        there; on the top, touch keeps it (docs/control.md). The return guard keeps the
+        centre: from beside the table, below its top, it must clear the rim.
     air_after : float
         Nothing felt for ``air_after`` seconds while x̂ is over the table's footprint and
         above its top: go straight down until something is felt (see :meth:`notify_air`);
@@ -183,7 +190,8 @@ class GMRController(Controller):
                  lift_after: float = 1.0, lift_hold: float = 1.0,
                  return_below: float | None = 0.01, return_margin: float = 0.01,
                  u_floor: float | str | None = "auto", wall_after: float = 0.5,
-                 over_rim: float = 0.5, air_after: float = 5.0) -> None:
+                 over_rim: float = 0.5, air_after: float = 5.0,
+                 fallback_on_top: bool = True) -> None:
         super().__init__(scene, speed)
         self.model = model
         self.frame_offset = np.asarray(frame_offset, dtype=float).reshape(3)
@@ -207,6 +215,10 @@ class GMRController(Controller):
         if air_after < 0:
             raise ValueError("air_after must be >= 0")
         self.air_after = float(air_after)
+        self.fallback_on_top = bool(fallback_on_top)
+        self.fallback_target = self.goal.copy()
+        if self.fallback_on_top:
+            self.fallback_target[2] = scene.table_top
         self.return_below = None if return_below is None else float(return_below)
         if return_margin < 0:
             raise ValueError("return_margin must be >= 0")
@@ -332,7 +344,7 @@ class GMRController(Controller):
             return self._lift_dir.copy()
         if self._t < self._fallback_until:
             self.mode = "blocked"
-            return self.goal - x_hat
+            return self.fallback_target - x_hat
         t = self.scene.table
         over = bool(np.all((x_hat[:2] >= t.lo[:2]) & (x_hat[:2] <= t.hi[:2]))
                     and x_hat[2] > self.scene.table_top)
@@ -388,7 +400,7 @@ class GMRController(Controller):
                 "blocked_after": self.blocked_after, "blocked_hold": self.blocked_hold,
                 "lift_after": self.lift_after, "lift_hold": self.lift_hold,
                 "wall_after": self.wall_after, "over_rim": self.over_rim,
-                "air_after": self.air_after,
+                "air_after": self.air_after, "fallback_on_top": self.fallback_on_top,
                 "return_below": self.return_below, "return_margin": self.return_margin,
                 "u_floor": self.u_floor,
                 "frame_offset": self.frame_offset.tolist()}
