@@ -321,12 +321,19 @@ class GMRController(Controller):
         felt."""
         self._air_for = float(seconds)
 
+    def _off_footprint(self, x_hat: np.ndarray, margin: float) -> bool:
+        """x̂ more than ``margin`` beyond the table's footprint (in x or y)."""
+        t = self.scene.table
+        return bool(np.any((x_hat[:2] < t.lo[:2] - margin) | (x_hat[:2] > t.hi[:2] + margin)))
+
     def _beside_and_low(self, x_hat: np.ndarray, margin: float, below: float) -> bool:
         """x̂ more than ``margin`` beyond the table's footprint and more than ``below``
         under its top: nothing there to find, and the demonstrations never went there."""
-        t = self.scene.table
-        out = np.any((x_hat[:2] < t.lo[:2] - margin) | (x_hat[:2] > t.hi[:2] + margin))
-        return bool(out and x_hat[2] < self.scene.table_top - below)
+        return self._off_footprint(x_hat, margin) and x_hat[2] < self.scene.table_top - below
+
+    def _over_top(self, x_hat: np.ndarray) -> bool:
+        """x̂ over the table's footprint and above its top (where the air guard acts)."""
+        return x_hat[2] > self.scene.table_top and not self._off_footprint(x_hat, 0.0)
 
     def _guard(self, summary: Any) -> np.ndarray | None:
         """The direction of an active fallback (blocked, lift, return), or None.
@@ -345,10 +352,7 @@ class GMRController(Controller):
         if self._t < self._fallback_until:
             self.mode = "blocked"
             return self.fallback_target - x_hat
-        t = self.scene.table
-        over = bool(np.all((x_hat[:2] >= t.lo[:2]) & (x_hat[:2] <= t.hi[:2]))
-                    and x_hat[2] > self.scene.table_top)
-        if self.air_after > 0 and self._air_for >= self.air_after and over:
+        if self.air_after > 0 and self._air_for >= self.air_after and self._over_top(x_hat):
             if not self._descending:
                 self.n_descents += 1
             self._descending = True

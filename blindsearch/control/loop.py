@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from blindsearch.scene import FEATURES, Box, Scene, StartRegion
+from blindsearch.scene import AIR, FEATURES, Box, Scene, StartRegion
 
 ARMS: tuple[str, ...] = ("wam", "point")
 
@@ -377,7 +377,7 @@ def run_episode(controller: Any, scene: Scene, start: Any, rng: np.random.Genera
         if notify_wall is not None:
             notify_wall(wall_for, wall)
         # Nothing felt (GMRController.notify_air).
-        air_for = air_for + dt if (info.sensation[3] > 0.5 and force < 1e-6) else 0.0
+        air_for = air_for + dt if (info.sensation[AIR] > 0.5 and force < 1e-6) else 0.0
         if notify_air is not None:
             notify_air(air_for)
 
