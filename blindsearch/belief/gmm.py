@@ -1,43 +1,49 @@
 """The belief GMM: modes by weighted mean-shift, weights and covariances by weighted EM.
 
 method.md section 3 and the paper's section V-A: the particle belief is summarised as a
-Gaussian mixture whose components sit on the modes of the particle density. Choices:
+Gaussian mixture whose components sit on the modes of the particle density. The default
+(``kernel="flat"``) computes, on the weighted particles, what scikit-learn's
+``MeanShift`` + ``GaussianMixture`` compute on a resampled (unweighted) copy of them, the
+reference of benchmarks/bench_belief_step.py, at 1/100 to 1/1000 of its cost:
 
-* seeds: ``n_seeds`` particles picked deterministically in proportion to their weight
-  (systematic selection with offset 1/2, so no random stream is consumed), plus the
-  previous step's modes (warm start: the belief moves little per step);
-* a second mean-shift pass is seeded from the particles farther than
-  ``far_factor * bandwidth`` from every mode when they carry more than ``far_weight`` of
-  the mass, so that a long tail (e.g. along an edge) is not folded into the heaviest
-  component;
-* EM starts from the modes with weights in proportion to the kernel density at each mode;
-  a mode near one of the previous step's components starts from that component's mean
-  and covariance (warm start), a new one from itself with ``bandwidth^2 I``; it runs
-  until converged (``em_tol``, at
-  most ``n_em_iter`` iterations), and adds
-  ``covariance_floor^2`` to every covariance's diagonal (a component cannot be tighter
-  than the filter can resolve; it also bounds U below);
-* at most ``max_modes`` modes (the densest) are kept;
-* modes closer than ``merge_radius`` are one mode; the default, ``sqrt(7) * bandwidth``,
-  is the radius of the flat kernel that smooths as much as our Gaussian one (per-axis
-  variance r^2 / 7 in 3-D), which is also the radius within which scikit-learn's
-  ``MeanShift`` suppresses near-duplicate centres. Along a stretch of edge the kernel
-  density is a flat ridge on which mean-shift stops at every small bump; merged at half
-  a bandwidth, those bumps became a chain of overlapping components whose entropy upper
-  bound overstated U by up to a nat. (Two hypotheses closer than the radius become one
-  component: at 3 cm that is 7.9 cm, more than the goal block's size.)
-* **outliers**: particles farther than ``outlier_factor * bandwidth`` from every mode
-  (a Gaussian kernel's weight there is below e^-8 of its peak) take no part in the EM of
-  the mode components. They are grouped in cubes of side ``sqrt(7) * bandwidth`` and
-  each cube becomes a component of its own (weighted mean and covariance, plus the
-  floor), as scikit-learn's MeanShift leaves isolated points as clusters of their own. Folded into
-  the nearest mode instead, the 0.1 % of mass that the uniform re-draws leave far from
-  everything inflates that mode's covariance by an order of magnitude in volume and U by
-  up to 2.4 nats (benchmarks/RESULTS.md);
-* components lighter than ``min_weight`` are dropped from the mode components.
+* **particles** expected to have fewer than ``prune`` (0.1) copies in a resampled set of
+  the same size are dropped (weight below 0.1 / N): there they would almost never appear,
+  here each would become a centre of its own;
+* **mean-shift**: flat kernel of radius ``sqrt(7) * bandwidth`` (7.9 cm; the flat kernel
+  with the smoothing of a Gaussian of standard deviation ``bandwidth``: per-axis variance
+  r^2 / 7 in 3-D). ``MeanShift`` seeds at every point; we seed at the weighted mean of
+  every occupied cube of side ``cell_size`` radii (2 cm; doubled while there are more than
+  ``max_seeds`` cubes, i.e. while the belief is spread through the air), and at the
+  previous step's modes (warm start). Every seed climbs until it moves less than 1e-3
+  radii (``MeanShift``'s rule; seeds that meet climb on as one); centres closer than the
+  radius are suppressed, densest first (``MeanShift``'s rule). At most ``max_modes`` (40)
+  centres heavier than ``min_weight`` are kept, the densest: only a belief spread through
+  the air has more, and its bumps are noise;
+* **every centre is a component**, light ones included: an isolated particle is a centre
+  and a component of its own, as in ``MeanShift`` (folded into a mode instead, the 0.1 %
+  of the mass that the uniform re-draws leave far from everything inflates that mode's
+  covariance by an order of magnitude in volume and U by up to 2.4 nats);
+* **EM** (our weighted EM) starts as ``GaussianMixture`` does: means at the centres,
+  weights and covariances from a hard partition (``GaussianMixture``'s are k-means labels;
+  ours each particle's nearest centre), and runs until the mean log-likelihood gains less
+  than ``em_tol`` (1e-3, ``GaussianMixture``'s ``tol``), at most ``n_em_iter`` (20)
+  iterations, adding ``covariance_floor^2`` to every covariance's diagonal (a component
+  cannot be tighter than the filter resolves; it also bounds U below). Along a stretch of
+  edge the likelihood is nearly flat in where the components sit, so the EM stops close
+  to where it started and the start decides the result: from the last step's components
+  (``em_init="warm"``, available) our summary disagreed with the reference in 23 % of the
+  snapshots on an edge, from the partition in 15 %, the rate at which the reference
+  disagrees with itself under another resampling (benchmarks/RESULTS.md, section 1d);
+* the **modes** are the components heavier than ``min_weight`` (0.1 %), heaviest first,
+  so ``means[0]`` is x̂; the light components follow, heaviest first
+  (:class:`BeliefGMM` says how many are modes).
 
-The result lists the mode components first, heaviest first, so ``means[0]`` is x̂, then
-the outlier components, heaviest first (:class:`BeliefGMM` says how many are modes).
+``kernel="gaussian"`` is the earlier summary, kept for comparison: Gaussian mean-shift of
+standard deviation ``bandwidth`` from ``n_seeds`` weight-proportional particles and the
+previous modes, a second pass for far mass, modes merged within 7.9 cm, particles farther
+than ``outlier_factor`` bandwidths from every mode grouped in 7.9 cm cubes of their own,
+and the EM warm-started from the last step's components (at most 7 iterations in the
+earlier tracker). It agreed with the reference in 35 % of the snapshots on an edge.
 """
 
 from __future__ import annotations
@@ -116,15 +122,18 @@ def fit_belief_gmm(particles: np.ndarray, weights: np.ndarray,
 def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
                        bandwidth: float = DEFAULT_BANDWIDTH, *,
                        init_modes: np.ndarray | None = None,
-                       init_covariances: np.ndarray | None = None, n_seeds: int = 32,
-                       n_em_iter: int = 7, em_tol: float = 1e-3,
+                       init_covariances: np.ndarray | None = None,
+                       kernel: str = "flat", cell_size: float = 0.25,
+                       max_seeds: int = 128, prune: float = 0.1, em_init: str = "labels",
+                       n_seeds: int = 32,
+                       n_em_iter: int = 20, em_tol: float = 1e-3,
                        covariance_floor: float = DEFAULT_COVARIANCE_FLOOR,
                        far_factor: float = 3.0, far_weight: float = 0.02,
-                       min_weight: float = 1e-3, max_iter: int = 6, max_modes: int = 40,
-                       merge_radius: float | None = None,
+                       min_weight: float = 1e-3, max_iter: int | None = None,
+                       max_modes: int = 40, merge_radius: float | None = None,
                        outlier_factor: float | None = DEFAULT_OUTLIER_FACTOR,
                        ) -> BeliefGMM:
-    """Fit the belief GMM to weighted particles.
+    """Fit the belief GMM to weighted particles (the module docstring says how).
 
     Parameters
     ----------
@@ -132,42 +141,53 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
     weights : (N,) array
         Non-negative (normalised internally).
     bandwidth : float
-        Mean-shift bandwidth, metres (default 0.03).
+        Smoothing, metres (default 0.03): the Gaussian kernel's standard deviation; the
+        flat kernel's radius is ``sqrt(7)`` of it. "Modes within half a bandwidth" is
+        the agreement tolerance of the benchmarks.
     init_modes : (M, 3) array, optional
-        Extra seeds, typically the previous step's means (warm start).
+        Extra mean-shift seeds, typically the previous step's modes (warm start).
     init_covariances : (M, 3, 3) array, optional
-        The covariances of ``init_modes`` (the previous step's components): the densest
-        mode within ``merge_radius`` of one starts the EM from that component's mean and
-        covariance instead of itself and ``bandwidth^2 I``, so that the EM, like the
-        mean-shift, is warm-started and needs few iterations where the belief changed
-        little.
+        The covariances of ``init_modes``; used by ``em_init="warm"`` (and the Gaussian
+        kernel): the densest mode within ``merge_radius`` of one starts the EM from that
+        component's mean and covariance.
+    kernel : {"flat", "gaussian"}
+        The mean-shift kernel and with it the algorithm (module docstring).
+    cell_size : float
+        Flat kernel: side of the seeding cubes, in radii (default 0.25: 2 cm).
+    max_seeds : int
+        Flat kernel: the cubes are doubled in size until there are at most this many.
+    prune : float
+        Flat kernel: particles of weight below ``prune / N`` are dropped (default 0.1).
+    em_init : {"labels", "warm", "cold"}
+        Flat kernel: the EM's start: the nearest-centre partition's weights and
+        covariances (default), the previous components (``init_covariances``), or
+        ``bandwidth^2 I`` with weights from the density.
     n_seeds : int
-        Seeds drawn from the particles in proportion to weight.
+        Gaussian kernel: seeds drawn from the particles in proportion to weight.
     n_em_iter : int
-        EM iterations after mean-shift (at most; default 7).
+        EM iterations (at most; default 20).
     em_tol : float
         Stop the EM once the weighted mean log-likelihood gains less than this (nats per
         particle) in an iteration (default 1e-3, scikit-learn's ``tol``); 0 runs all
-        ``n_em_iter``. Three fixed iterations were not enough at a corner, where the EM
-        still moves weight between two hypotheses along the edge (U off by 0.46 nats).
+        ``n_em_iter``.
     covariance_floor : float
         Standard deviation (m) added in quadrature to every component (default 2 mm).
     far_factor, far_weight : float
-        Second-pass trigger: mass farther than ``far_factor * bandwidth`` from every mode
-        exceeding ``far_weight``.
+        Gaussian kernel: second-pass trigger, mass farther than ``far_factor *
+        bandwidth`` from every mode exceeding ``far_weight``.
     min_weight : float
-        Components lighter than this are dropped.
-    max_iter : int
-        Mean-shift iteration cap.
+        Components heavier than this are modes (flat kernel); lighter ones are dropped
+        (Gaussian kernel).
+    max_iter : int, optional
+        Mean-shift iteration cap (default 300 for the flat kernel, ``MeanShift``'s; 6 for
+        the Gaussian one, whose seeds are warm-started).
     max_modes : int
-        At most this many modes (the densest) start the EM (default 40). While the
-        belief is still spread through the air its kernel density has a bump every few
-        centimetres, all of them noise; keeping them all costs time and buys nothing.
+        At most this many modes (the densest) start the EM (default 40).
     merge_radius : float, optional
-        Modes closer than this (m) are one (default ``sqrt(7) * bandwidth``).
+        Centres closer than this (m) are one (default ``sqrt(7) * bandwidth``).
     outlier_factor : float or None
-        Particles farther than ``outlier_factor * bandwidth`` from every mode become
-        outlier components (default 4); None folds them into the modes' EM.
+        Gaussian kernel: particles farther than ``outlier_factor * bandwidth`` from every
+        mode become cube components (default 4); None folds them into the modes' EM.
 
     Returns
     -------
@@ -177,48 +197,58 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
     w = np.asarray(weights, dtype=float)
     if x.ndim != 2 or x.shape[1] != 3 or len(w) != len(x):
         raise ValueError("particles must be (N, 3) and weights (N,)")
-    keep = w > 1e-9 * w.max()
+    if kernel not in ("flat", "gaussian"):
+        raise ValueError(f"kernel must be 'flat' or 'gaussian', not {kernel!r}")
+    if em_init not in ("labels", "warm", "cold"):
+        raise ValueError(f"em_init must be 'labels', 'warm' or 'cold', not {em_init!r}")
+    w = w / w.sum()
+    keep = w > (prune / len(w) if kernel == "flat" else 1e-9 * w.max())
     x, w = x[keep], w[keep] / w[keep].sum()
-    mr = FLAT_RADIUS * bandwidth if merge_radius is None else float(merge_radius)
-    seeds = x[weighted_seeds(w, n_seeds)]
+    radius = FLAT_RADIUS * bandwidth
+    mr = radius if merge_radius is None else float(merge_radius)
+    prev = None
     if init_modes is not None and len(init_modes):
-        seeds = np.concatenate([np.asarray(init_modes, dtype=float).reshape(-1, 3), seeds])
-    modes, dens = weighted_mean_shift(x, w, seeds, bandwidth, max_iter=max_iter,
-                                      merge_radius=mr)
-    d2 = cdist(x, modes, "sqeuclidean").min(axis=1)
-    far = d2 > (far_factor * bandwidth) ** 2
-    if w[far].sum() > far_weight:
-        wf = w * far
-        extra = x[weighted_seeds(wf, max(n_seeds // 2, 1))]
-        m2, d2_ = weighted_mean_shift(x, w, extra, bandwidth, max_iter=max_iter,
-                                      merge_radius=mr)
-        modes = np.concatenate([modes, m2])
-        dens = np.concatenate([dens, d2_])
-        sel = merge_points(modes, dens, mr)
-        modes, dens = modes[sel], dens[sel]
-        d2 = None
-    if len(modes) > max_modes:  # modes come densest first from each pass
-        top = np.argsort(-dens, kind="stable")[:max_modes]
-        modes, dens = modes[top], dens[top]
-        d2 = None
+        prev = np.asarray(init_modes, dtype=float).reshape(-1, 3)
     reg = covariance_floor ** 2
-    out = (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)))
-    if outlier_factor is not None:
-        if d2 is None:  # the modes changed since the distances were taken
+    fixed = (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)))
+    flat = kernel == "flat"
+    if flat:
+        modes, dens = _flat_modes(x, w, radius, mr, cell_size, max_seeds, prev,
+                                  300 if max_iter is None else max_iter, min_weight,
+                                  max_modes)
+        x_em, w_em = x, w
+    else:
+        modes, dens = _gaussian_modes(x, w, bandwidth, mr, n_seeds, prev,
+                                      6 if max_iter is None else max_iter, far_factor,
+                                      far_weight, max_modes)
+        x_em, w_em = x, w
+        if outlier_factor is not None:
             d2 = cdist(x, modes, "sqeuclidean").min(axis=1)
-        lone = d2 > (outlier_factor * bandwidth) ** 2
-        if lone.any() and not lone.all():
-            out = _cube_components(x[lone], w[lone], FLAT_RADIUS * bandwidth, reg)
-            x, w = x[~lone], w[~lone]
+            lone = d2 > (outlier_factor * bandwidth) ** 2
+            if lone.any() and not lone.all():
+                fixed = _cube_components(x[lone], w[lone], radius, reg)
+                x_em, w_em = x[~lone], w[~lone]
     k = len(modes)
-    pi0 = dens / dens.sum()
-    cov0 = np.broadcast_to(bandwidth ** 2 * np.eye(3), (k, 3, 3)).copy()
     mu0 = modes.copy()
-    if init_covariances is not None and init_modes is not None and len(init_modes):
+    if flat and em_init == "labels":
+        # scikit-learn's start: weights and covariances of a hard partition (its k-means
+        # labels; here each particle's nearest centre), means at the centres. Along a
+        # ridge the likelihood is nearly flat and the EM stops (em_tol) close to where it
+        # started, so the start decides where the components end.
+        lab = np.argmin(cdist(x_em, modes, "sqeuclidean"), axis=1)
+        pi0, _, cov0 = labelled_moments(x_em, w_em, lab, k)
+        cov0 += reg * np.eye(3)
+        empty = pi0 <= 0
+        cov0[empty] = bandwidth ** 2 * np.eye(3)
+        pi0 = np.maximum(pi0, 1e-12)
+        pi0 /= pi0.sum()
+    else:
+        pi0 = dens / dens.sum()
+        cov0 = np.broadcast_to(bandwidth ** 2 * np.eye(3), (k, 3, 3)).copy()
+    if init_covariances is not None and prev is not None and (not flat or em_init == "warm"):
         # Warm start: each previous component continues as the densest mode within the
         # merge radius of it, from its own mean and covariance (the EM's fixed point of
         # the last step), so the EM needs few iterations where the belief changed little.
-        prev = np.asarray(init_modes, dtype=float).reshape(-1, 3)
         pcov = np.asarray(init_covariances, dtype=float)
         dd = cdist(modes, prev, "sqeuclidean")
         taken = np.zeros(len(prev), dtype=bool)
@@ -227,24 +257,105 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
             if not taken[j] and dd[i, j] < mr * mr:
                 taken[j] = True
                 mu0[i], cov0[i] = prev[j], pcov[j]
-    pi, mu, cov, _ = weighted_em(x, w, pi0, mu0, cov0, n_iter=n_em_iter, tol=em_tol,
-                                 reg_covar=reg, min_weight=min_weight)
-    order = np.argsort(-pi, kind="stable")
-    pi = pi[order] * w.sum()  # w sums to the mass of the mode components
-    return BeliefGMM(np.concatenate([pi, out[0]]), np.concatenate([mu[order], out[1]]),
-                     np.concatenate([cov[order], out[2]]), len(pi))
+    # With the flat kernel every centre stays a component, light ones included: an
+    # isolated particle is a centre of its own, as in MeanShift (folded into a mode, the
+    # re-draws far from everything inflate its covariance, and U, by up to 2.4 nats).
+    pi, mu, cov, _ = weighted_em(x_em, w_em, pi0, mu0, cov0, n_iter=n_em_iter, tol=em_tol,
+                                 reg_covar=reg, min_weight=0.0 if flat else min_weight)
+    pi = pi * w_em.sum()  # the EM's particles carry this much of the mass
+    # The modes (with the flat kernel, the EM components of at least min_weight) first,
+    # heaviest first; then the rest (light centres, outlier cubes), heaviest first.
+    wk = np.concatenate([pi, fixed[0]])
+    mk = np.concatenate([mu, fixed[1]])
+    ck = np.concatenate([cov, fixed[2]])
+    is_mode = np.zeros(len(wk), dtype=bool)
+    is_mode[:len(pi)] = pi > min_weight if flat else True
+    if not is_mode.any():
+        is_mode[int(np.argmax(pi))] = True
+    order = np.concatenate([np.flatnonzero(is_mode)[np.argsort(-wk[is_mode], kind="stable")],
+                            np.flatnonzero(~is_mode)[np.argsort(-wk[~is_mode],
+                                                                kind="stable")]])
+    return BeliefGMM(wk[order], mk[order], ck[order], int(is_mode.sum()))
+
+
+def _flat_modes(x: np.ndarray, w: np.ndarray, radius: float, merge_radius: float,
+                cell_size: float, max_seeds: int, prev: np.ndarray | None, max_iter: int,
+                min_weight: float, max_modes: int) -> tuple[np.ndarray, np.ndarray]:
+    """scikit-learn's ``MeanShift`` on weighted particles: the centres, densest first,
+    and the mass within ``radius`` of each.
+
+    Every occupied cube of side ``cell_size * radius`` (doubled until there are at most
+    ``max_seeds`` cubes) seeds at its particles' weighted mean, and so do the previous
+    modes; each seed climbs the flat kernel until it moves less than ``1e-3 * radius``
+    (``MeanShift``'s rule); the centres are suppressed within ``merge_radius``, densest
+    first. ``MeanShift`` seeds at every point: the cubes (2 cm by default) give the same
+    centres at a fraction of the cost, because seeds that close climb to the same centre
+    or to centres that the suppression merges.
+    """
+    side = cell_size * radius
+    seeds = cell_means(x, w, side)
+    while len(seeds) > max_seeds:
+        side *= 2.0
+        seeds = cell_means(x, w, side)
+    if prev is not None:
+        seeds = np.concatenate([prev, seeds])
+    centres, dens = weighted_mean_shift(x, w, seeds, radius, kernel="flat",
+                                        max_iter=max_iter, tol=1e-3,
+                                        merge_radius=merge_radius, merge_seeds=False)
+    if np.count_nonzero(dens >= min_weight) > max_modes:
+        # Spread through the air, the density has a bump every few centimetres, all of
+        # them noise: the densest max_modes start the EM (their particles take the rest).
+        centres, dens = centres[:max_modes], dens[:max_modes]
+    return centres, dens
+
+
+def _gaussian_modes(x: np.ndarray, w: np.ndarray, bandwidth: float, merge_radius: float,
+                    n_seeds: int, prev: np.ndarray | None, max_iter: int, far_factor: float,
+                    far_weight: float, max_modes: int) -> tuple[np.ndarray, np.ndarray]:
+    """The Gaussian-kernel modes from ``n_seeds`` weighted seeds (plus the previous
+    modes), with a second pass for far mass, at most ``max_modes`` of them."""
+    seeds = x[weighted_seeds(w, n_seeds)]
+    if prev is not None:
+        seeds = np.concatenate([prev, seeds])
+    modes, dens = weighted_mean_shift(x, w, seeds, bandwidth, max_iter=max_iter,
+                                      merge_radius=merge_radius)
+    d2 = cdist(x, modes, "sqeuclidean").min(axis=1)
+    far = d2 > (far_factor * bandwidth) ** 2
+    if w[far].sum() > far_weight:
+        extra = x[weighted_seeds(w * far, max(n_seeds // 2, 1))]
+        m2, d2_ = weighted_mean_shift(x, w, extra, bandwidth, max_iter=max_iter,
+                                      merge_radius=merge_radius)
+        modes = np.concatenate([modes, m2])
+        dens = np.concatenate([dens, d2_])
+        sel = merge_points(modes, dens, merge_radius)
+        modes, dens = modes[sel], dens[sel]
+    if len(modes) > max_modes:  # the densest
+        top = np.argsort(-dens, kind="stable")[:max_modes]
+        modes, dens = modes[top], dens[top]
+    return modes, dens
+
+
+def cell_means(x: np.ndarray, w: np.ndarray, side: float) -> np.ndarray:
+    """The weighted mean of the points in each occupied cube of the given side."""
+    _, mu, _ = labelled_moments(x, w, *_cells(x, side))
+    return mu
+
+
+def _cells(x: np.ndarray, side: float) -> tuple[np.ndarray, int]:
+    """Each point's cube label in [0, k) and the number k of occupied cubes."""
+    cell = np.floor(x / side).astype(np.int64)
+    cell -= cell.min(axis=0)
+    span = cell.max(axis=0) + 1
+    _, lab = np.unique((cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2],
+                       return_inverse=True)
+    return lab, int(lab.max()) + 1
 
 
 def _cube_components(x: np.ndarray, w: np.ndarray, side: float, reg: float
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One Gaussian per occupied cube of the given side: weight (its mass), weighted mean,
     weighted covariance + ``reg`` I; heaviest first."""
-    cell = np.floor(x / side).astype(np.int64)
-    cell -= cell.min(axis=0)
-    span = cell.max(axis=0) + 1
-    _, lab = np.unique((cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2],
-                       return_inverse=True)
-    wk, mu, cov = labelled_moments(x, w, lab, int(lab.max()) + 1)
+    wk, mu, cov = labelled_moments(x, w, *_cells(x, side))
     cov += reg * np.eye(3)
     order = np.argsort(-wk, kind="stable")
     return wk[order], mu[order], cov[order]

@@ -77,8 +77,8 @@ def kernel_moments(points: np.ndarray, weights: np.ndarray, bandwidth: float,
 
 def weighted_mean_shift(points: np.ndarray, weights: np.ndarray, seeds: np.ndarray,
                         bandwidth: float, *, kernel: str = "gaussian", max_iter: int = 10,
-                        tol: float = 1e-2, merge_radius: float | None = None
-                        ) -> tuple[np.ndarray, np.ndarray]:
+                        tol: float = 1e-2, merge_radius: float | None = None,
+                        merge_seeds: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Climb from ``seeds`` to the modes of the weighted kernel density of ``points``.
 
     Parameters
@@ -96,6 +96,11 @@ def weighted_mean_shift(points: np.ndarray, weights: np.ndarray, seeds: np.ndarr
         Stop when no seed moves more than ``tol * bandwidth``.
     merge_radius : float, optional
         Modes closer than this are merged (default ``bandwidth / 2``).
+    merge_seeds : bool
+        Also merge the seeds within ``merge_radius`` before climbing (default True: a
+        shortcut for warm-started seeds). False climbs from every seed, as scikit-learn's
+        ``MeanShift`` does; seeds that meet (with the flat kernel, seeds with the same
+        neighbours land on the same point) then climb on as one.
 
     Returns
     -------
@@ -109,7 +114,7 @@ def weighted_mean_shift(points: np.ndarray, weights: np.ndarray, seeds: np.ndarr
     merge_radius = 0.5 * bandwidth if merge_radius is None else merge_radius
 
     # Merge the seeds first: many seeds start in the same place once the belief is tight.
-    if len(s) > 1:
+    if len(s) > 1 and merge_seeds:
         s = s[merge_points(s, moments(s)[:, 3], merge_radius)]
     active = np.ones(len(s), dtype=bool)
     thr = tol * bandwidth
@@ -125,7 +130,18 @@ def weighted_mean_shift(points: np.ndarray, weights: np.ndarray, seeds: np.ndarr
         new[ok] = mom[ok, :3] / den[ok, None]
         shift = np.sqrt(np.sum((new - sa) ** 2, axis=1))
         s[idx] = new
-        active[idx[shift < thr]] = False
+        active[idx[shift <= thr]] = False
+        if not merge_seeds and len(s) > 1:
+            # Seeds that met (to within the stopping distance) follow the same path
+            # from here: keep one.
+            c = np.round(s / thr).astype(np.int64)
+            c -= c.min(axis=0)
+            span = c.max(axis=0) + 1
+            _, first = np.unique((c[:, 0] * span[1] + c[:, 1]) * span[2] + c[:, 2],
+                                 return_index=True)
+            if len(first) < len(s):
+                first.sort()
+                s, active = s[first], active[first]
     dens = moments(s)[:, 3]
     keep = dens > 0
     s, dens = s[keep], dens[keep]

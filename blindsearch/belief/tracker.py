@@ -91,7 +91,10 @@ class BeliefTracker:
     covariance_floor : float
         Smallest component standard deviation (m), default 0.002.
     n_em_iter, n_seeds : int
-        Belief-GMM settings (see :func:`fit_belief_gmm`).
+        Belief-GMM settings (see :func:`fit_belief_mixture`).
+    gmm : dict, optional
+        Further :func:`fit_belief_mixture` settings, e.g. ``{"kernel": "gaussian",
+        "n_em_iter": 7}`` for the earlier summary.
     **filter_params
         Passed to :class:`ParticleFilter` (``likelihood_floor``, ``resample_threshold``,
         ``resampler``, ``kernel``, ``jitter_cap``, ``n_moves``, ``uniform_fraction``,
@@ -104,7 +107,8 @@ class BeliefTracker:
                  motion: MotionModel = HUMAN_MOTION, dt: float = 0.01,
                  bandwidth: float = DEFAULT_BANDWIDTH,
                  covariance_floor: float = DEFAULT_COVARIANCE_FLOOR,
-                 n_em_iter: int = 7, n_seeds: int = 32, **filter_params: Any):
+                 n_em_iter: int = 20, n_seeds: int = 32, gmm: dict[str, Any] | None = None,
+                 **filter_params: Any):
         unknown = set(filter_params) - set(_FILTER_KEYS)
         if unknown:
             raise TypeError(f"unknown BeliefTracker parameters: {sorted(unknown)}")
@@ -115,6 +119,7 @@ class BeliefTracker:
         self.covariance_floor = float(covariance_floor)
         self.n_em_iter = int(n_em_iter)
         self.n_seeds = int(n_seeds)
+        self.gmm = dict(gmm or {})
         self.filter = ParticleFilter(scene, n_particles, rng, init=init, **filter_params)
         self._summary: BeliefSummary | None = None
         self._summary = self._summarise()
@@ -170,10 +175,10 @@ class BeliefTracker:
             prev, prev_cov = self._summary.means[:k], self._summary.covariances[:k]
             if displacement is not None:
                 prev = prev + displacement
+        params = {"n_seeds": self.n_seeds, "n_em_iter": self.n_em_iter,
+                  "covariance_floor": self.covariance_floor, **self.gmm}
         g = fit_belief_mixture(pf.particles, pf.weights, self.bandwidth, init_modes=prev,
-                               init_covariances=prev_cov, n_seeds=self.n_seeds,
-                               n_em_iter=self.n_em_iter,
-                               covariance_floor=self.covariance_floor)
+                               init_covariances=prev_cov, **params)
         # The filter localises its jitter on the mode components only: each particle,
         # outliers included, is labelled to a mode and jittered with the spread of the
         # particles so labelled. The outliers' widening of that spread is what lets the
