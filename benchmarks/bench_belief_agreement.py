@@ -5,18 +5,20 @@ our step's summary agrees with the reference's, over every ``--every``-th step o
 same scripted search on the default scene from several seeds. Per snapshot: our step
 (predict, update, resample/move, belief GMM, entropy) and ``--ref-draws`` reference steps
 from the same state (systematic resampling to an unweighted set, the first on the
-filter's own random stream, the others with other offsets; ``sklearn.cluster.MeanShift``
+filter's own random stream, the others with other offsets and with ``GaussianMixture``'s
+k-means start from another ``random_state``; ``sklearn.cluster.MeanShift``
 with seeds at every particle, flat kernel of radius sqrt(7) x bandwidth, then
 ``GaussianMixture`` from its centres with the same covariance floor, the same entropy
 bounds).
 
 The tolerances are the issue's: every heavy (>= 5 %) reference mode within half a
 bandwidth of one of ours, and |U - U_ref| < 0.05 nats. The reference is itself random
-(the resampling), so two numbers are reported side by side: how often ours meets the
-tolerances against a reference draw, and how often one reference draw meets them against
-another (every ordered pair): no summary can be expected to agree with the reference more
-often than the reference agrees with itself. A snapshot is also called *reproducible*
-when draw 1 agrees with draw 0 (the earlier reports' split).
+(the resampling, and GaussianMixture's k-means start), so two numbers are reported side
+by side: how often ours meets the tolerances against a reference draw, and how often one
+reference draw meets them against another (every ordered pair): no summary can be
+expected to agree with the reference more often than the reference agrees with itself.
+A snapshot is also called *reproducible* when draw 1 agrees with draw 0 (the earlier
+reports' split).
 
     python benchmarks/bench_belief_agreement.py [--seeds 0 1 2] [--every 25]
         [--ref-draws 5] [--workers 2]
@@ -82,10 +84,12 @@ def _snapshots(seed: int, every: int, n_draws: int, gmm: dict) -> list[dict]:
                 ours = (o.weights[:o.n_modes], o.means[:o.n_modes], o.U)
                 refs = []
                 for j in range(n_draws):
+                    # Draw j: another resampling offset and GaussianMixture's k-means
+                    # started from random_state j (draw 0: the filter's own stream, 0).
                     rr = None if j == 0 else np.random.default_rng(10_000 * j + i)
                     w_r, mu_r, u_r, _ = reference_step(copy.deepcopy(tr), d, z, radius,
                                                        tr.covariance_floor, False,
-                                                       resample_rng=rr)
+                                                       resample_rng=rr, random_state=j)
                     refs.append((w_r, mu_r, u_r))
                 vs = [_agrees(ours, r, half) for r in refs]
                 pairs = [_agrees(a, b, half)[0] for ia, a in enumerate(refs)

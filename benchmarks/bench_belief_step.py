@@ -20,10 +20,11 @@ Reported per phase: wall (median) and CPU time, the ratios, the number of compon
 distance from each heavy (>= 5 %) reference component's mean to our nearest mode,
 |x̂ - x̂_ref| and |U - U_ref|, (a diagnostic) U of our belief GMM fitted to the
 reference's resampled particles, and the reference against itself (the same step
-resampled with another offset: how reproducible the reference is). BLAS pinned to one
+resampled with another offset, and with ``GaussianMixture(random_state=1)``, whose
+k-means start is random: how reproducible the reference is). BLAS pinned to one
 thread.
 
-    python benchmarks/bench_belief_step.py [--reps 20] [--ref-reps 2]
+    python benchmarks/bench_belief_step.py [--reps 20] [--ref-reps 2] [--gmm '{"kernel": "flat"}']
 """
 
 from __future__ import annotations
@@ -61,7 +62,7 @@ PHASES = {"air": 20, "table": 100, "edge": 250, "corner": 320, "localised": 380}
 
 
 def reference_step(tr: BeliefTracker, d, z, radius: float, floor: float, bin_seeding: bool,
-                   resample_rng: np.random.Generator | None = None):
+                   resample_rng: np.random.Generator | None = None, random_state: int = 0):
     pf = tr.filter
     pf.predict(d, tr.motion.noise_std(d, tr.dt))
     pf.update(z)
@@ -71,7 +72,7 @@ def reference_step(tr: BeliefTracker, d, z, radius: float, floor: float, bin_see
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         gm = GaussianMixture(len(centers), covariance_type="full", means_init=centers,
-                             reg_covar=floor ** 2, random_state=0).fit(x)
+                             reg_covar=floor ** 2, random_state=random_state).fit(x)
     _, hi = entropy_bounds(gm.weights_, gm.means_, gm.covariances_)
     order = np.argsort(-gm.weights_)
     return gm.weights_[order], gm.means_[order], hi, x
@@ -95,14 +96,16 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--reps", type=int, default=20, help="repetitions of our step")
     ap.add_argument("--ref-reps", type=int, default=2, help="repetitions of each reference")
+    ap.add_argument("--gmm", default="{}",
+                    help='JSON: belief-GMM settings for ours, e.g. \'{"kernel": "flat"}\'')
     args = ap.parse_args()
     scene = Scene.default()
     path = _path()
     sens = scene.sensation(path)
-    out = {"loadavg_before": os.getloadavg(), "particles": 1000, "phases": []}
+    out = {"loadavg_before": os.getloadavg(), "particles": 1000, "gmm": args.gmm, "phases": []}
     with threadpool_limits(1):
         tr = BeliefTracker(scene, 1000, np.random.default_rng(0),
-                           init=scene.start_region("above"))
+                           init=scene.start_region("above"), gmm=json.loads(args.gmm))
         snaps = {}
         for i in range(1, len(path)):
             for name, k in PHASES.items():
@@ -141,15 +144,17 @@ def main() -> None:
                 if bins:
                     continue
                 # The reference against itself: the same step, resampled with another
-                # offset. Where it cannot reproduce its own modes and U, no method can
+                # offset, and with GaussianMixture's other random_state (its k-means
+                # start). Where it cannot reproduce its own modes and U, no method can
                 # agree with it more closely than this.
-                w2, mu2, u2, _ = reference_step(
-                    copy.deepcopy(snap), d, z, radius, tr.covariance_floor, False,
-                    resample_rng=np.random.default_rng(1))
-                dist2 = [float(np.min(np.linalg.norm(mu2 - m, axis=1))) for m in heavy]
-                row[label]["self"] = {
-                    "modes": len(w2), "max_heavy_mode_dist_cm": round(100 * max(dist2), 2),
-                    "dU": round(abs(u2 - u_ref), 3)}
+                for key, kw in (("self", {"resample_rng": np.random.default_rng(1)}),
+                                ("self_random_state", {"random_state": 1})):
+                    w2, mu2, u2, _ = reference_step(copy.deepcopy(snap), d, z, radius,
+                                                    tr.covariance_floor, False, **kw)
+                    dist2 = [float(np.min(np.linalg.norm(mu2 - m, axis=1))) for m in heavy]
+                    row[label][key] = {
+                        "modes": len(w2), "max_heavy_mode_dist_cm": round(100 * max(dist2), 2),
+                        "dU": round(abs(u2 - u_ref), 3)}
             out["phases"].append(row)
     out["half_bandwidth_cm"] = 100 * bw / 2
     out["loadavg_after"] = os.getloadavg()

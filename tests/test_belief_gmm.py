@@ -130,7 +130,7 @@ def _sklearn_reference_u(x: np.ndarray, bandwidth: float, floor: float) -> float
 
 
 def test_outliers_do_not_inflate_the_mode_and_u_matches_sklearn():
-    """A localised belief (sd 4 mm) plus 0.15 % of its mass scattered over the workspace,
+    """A localised belief (sd 4 mm) plus 0.3 % of its points scattered over the workspace,
     as the uniform re-draws leave them. Folded into the mode, the outliers inflate its
     covariance tenfold in volume; as their own components they leave it alone and U agrees
     with the MeanShift + GaussianMixture reference."""
@@ -141,19 +141,17 @@ def test_outliers_do_not_inflate_the_mode_and_u_matches_sklearn():
     core = rng.normal([0.2, 0.3, 0.03], 0.004, (997, 3))
     stray = rng.uniform([-0.45, -0.55, -0.1], [0.45, 0.55, 0.28], (3, 3))
     x = np.vstack([core, stray])
-    # The core's particles weigh twice as much: each stray holds 0.05 % of the mass, below
-    # min_weight (0.1 %), so it is a component but not a mode.
-    w = np.concatenate([np.full(len(core), 2.0), np.ones(len(stray))])
+    w = np.ones(len(x))
     g = fit_belief_mixture(x, w, 0.03)
     assert g.n_modes == 1 and len(g.weights) == 4
-    assert np.isclose(g.weights.sum(), 1.0) and np.isclose(g.weights[0], 1994 / 1997)
+    assert np.isclose(g.weights.sum(), 1.0) and np.isclose(g.weights[0], 0.997)
     want = np.cov(core.T, bias=True) + 0.002 ** 2 * np.eye(3)
     np.testing.assert_allclose(g.covariances[0], want, rtol=0.02, atol=1e-8)
     u = entropy_bounds(g.weights, g.means, g.covariances)[1]
-    ref = _sklearn_reference_u(np.repeat(x, w.astype(int), axis=0), 0.03, 0.002)
+    ref = _sklearn_reference_u(x, 0.03, 0.002)
     assert abs(u - ref) < 0.05
     # Negative control: folding them into the mode (the earlier behaviour) is far off.
-    folded = fit_belief_gmm(x, w, 0.03, kernel="gaussian", outlier_factor=None)
+    folded = fit_belief_gmm(x, w, 0.03, outlier_factor=None)
     assert entropy_bounds(*folded)[1] - ref > 1.0
     # The tuple interface is the same mixture.
     np.testing.assert_array_equal(fit_belief_gmm(x, w, 0.03)[1], g.means)
@@ -174,16 +172,17 @@ def test_one_stretch_of_edge_is_not_split_into_a_chain():
     ref = _sklearn_reference_u(x, 0.03, 0.002)
     assert len(pi) <= 2
     assert abs(entropy_bounds(pi, mu, cov)[1] - ref) < 0.05
-    chain = fit_belief_gmm(x, w, 0.03, kernel="gaussian", merge_radius=0.015)
+    chain = fit_belief_gmm(x, w, 0.03, merge_radius=0.015)
     assert len(chain[0]) >= 4 and entropy_bounds(*chain)[1] - ref > 0.5
 
 
 def test_weighted_belief_gmm_agrees_with_meanshift_and_gaussianmixture_on_an_edge():
-    """The issue's agreement tolerances against the scikit-learn reference, on the kind of
-    belief where the two used to differ: two stretches of the same edge (a ridge each) and
-    a few strays, with integer weights, so that the reference can be fitted on the
-    replicated, unweighted particles. Every heavy (>= 5 %) reference component's mean is
-    within half a bandwidth of one of our modes and U is within 0.05 nats."""
+    """kernel="flat": the issue's agreement tolerances against the scikit-learn reference, on
+    the kind of belief where the Gaussian kernel's summary can differ: two stretches of the
+    same edge (a ridge each) and a few strays, with integer weights, so that the reference
+    can be fitted on the replicated, unweighted particles. Every heavy (>= 5 %) reference
+    component's mean is within half a bandwidth of one of our modes and U is within 0.05
+    nats."""
     from blindsearch.belief import entropy_bounds
 
     rng = np.random.default_rng(21)
@@ -195,7 +194,7 @@ def test_weighted_belief_gmm_agrees_with_meanshift_and_gaussianmixture_on_an_edg
     x = np.vstack([ridge(-0.15, 0.05, 300), ridge(0.15, 0.30, 200),
                    rng.uniform([-0.45, -0.55, -0.1], [0.45, 0.55, 0.28], (4, 3))])
     counts = rng.integers(1, 4, size=len(x))
-    g_pi, g_mu, g_cov = fit_belief_gmm(x, counts.astype(float), 0.03)
+    g_pi, g_mu, g_cov = fit_belief_gmm(x, counts.astype(float), 0.03, kernel="flat")
     rep = np.repeat(x, counts, axis=0)
     ms = MeanShift(bandwidth=np.sqrt(7.0) * 0.03).fit(rep)
     with warnings.catch_warnings():
@@ -209,3 +208,33 @@ def test_weighted_belief_gmm_agrees_with_meanshift_and_gaussianmixture_on_an_edg
         assert np.min(np.linalg.norm(g_mu - m, axis=1)) < 0.015
     u_ref = entropy_bounds(gm.weights_, gm.means_, gm.covariances_)[1]
     assert abs(entropy_bounds(g_pi, g_mu, g_cov)[1] - u_ref) < 0.05
+
+
+def test_flat_kernel_keeps_isolated_particles_as_light_components():
+    """kernel="flat": strays are components of their own (as MeanShift leaves them clusters
+    of their own) but not modes when lighter than min_weight; the mode's covariance is the
+    core's, and U agrees with the reference on the replicated particles."""
+    from blindsearch.belief import entropy_bounds
+    from blindsearch.belief.gmm import fit_belief_mixture
+
+    rng = np.random.default_rng(11)
+    core = rng.normal([0.2, 0.3, 0.03], 0.004, (997, 3))
+    stray = rng.uniform([-0.45, -0.55, -0.1], [0.45, 0.55, 0.28], (3, 3))
+    x = np.vstack([core, stray])
+    # The core's particles weigh twice as much: each stray holds 0.05 % of the mass.
+    w = np.concatenate([np.full(len(core), 2.0), np.ones(len(stray))])
+    g = fit_belief_mixture(x, w, 0.03, kernel="flat")
+    assert g.n_modes == 1 and len(g.weights) == 4
+    assert np.isclose(g.weights.sum(), 1.0) and np.isclose(g.weights[0], 1994 / 1997)
+    want = np.cov(core.T, bias=True) + 0.002 ** 2 * np.eye(3)
+    np.testing.assert_allclose(g.covariances[0], want, rtol=0.02, atol=1e-8)
+    ref = _sklearn_reference_u(np.repeat(x, w.astype(int), axis=0), 0.03, 0.002)
+    assert abs(entropy_bounds(g.weights, g.means, g.covariances)[1] - ref) < 0.05
+
+
+def test_belief_gmm_rejects_unknown_settings():
+    x = np.random.default_rng(0).normal(size=(50, 3)) * 0.01
+    with pytest.raises(ValueError, match="kernel"):
+        fit_belief_gmm(x, np.ones(50), 0.03, kernel="epanechnikov")
+    with pytest.raises(ValueError, match="em_init"):
+        fit_belief_gmm(x, np.ones(50), 0.03, kernel="flat", em_init="kmeans")

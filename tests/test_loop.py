@@ -230,15 +230,12 @@ def test_teleport_after_localisation_the_belief_recovers_and_the_goal_is_found()
     is teleported 1 s in to the air above the table's near-right part; the belief, not
     told, is wrong by ~0.5 m, must come back within 2 cm through touch and the recovery
     particles before the block is found, and the search must still reach the block. One
-    fixed seed (0): of seeds 0-15 of this scenario (greedy, point probe, 1000 particles)
-    only seed 0 recovered and reached the block; with the earlier (Gaussian-kernel) belief
-    GMM on the same code 4 recovered, 3 reached it, 2 both (docs/control.md, "Teleport
-    after localisation"). Mostly the belief, spread out again once the touch contradicts
-    it, puts greedy's x̂ over the wrong part of the table and the probe flies past the
-    rim without touching anything."""
+    fixed seed (3): of seeds 0-15 of this scenario (greedy, point probe, 1000 particles) 7
+    recovered and 6 reached the block, 4 of them both (docs/control.md, "Teleport after
+    localisation")."""
     c = make_controller("greedy", scene=SCENE)
     target = (-0.15, -0.25, 0.10)
-    r = run_episode(c, SCENE, [-0.2, 0.25, 0.05], np.random.default_rng(0), init="perfect",
+    r = run_episode(c, SCENE, [-0.2, 0.25, 0.05], np.random.default_rng(3), init="perfect",
                     n_particles=1000, time_budget=60.0,
                     teleport=Teleport(target, below=0.01, min_time=1.0))
     tr = r.trajectory

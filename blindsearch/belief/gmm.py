@@ -1,49 +1,76 @@
 """The belief GMM: modes by weighted mean-shift, weights and covariances by weighted EM.
 
 method.md section 3 and the paper's section V-A: the particle belief is summarised as a
-Gaussian mixture whose components sit on the modes of the particle density. The default
-(``kernel="flat"``) computes, on the weighted particles, what scikit-learn's
-``MeanShift`` + ``GaussianMixture`` compute on a resampled (unweighted) copy of them, the
-reference of benchmarks/bench_belief_step.py, at 1/100 to 1/1000 of its cost:
+Gaussian mixture whose components sit on the modes of the particle density. Two
+summaries, chosen by ``kernel``.
 
-* **particles** expected to have fewer than ``prune`` (0.1) copies in a resampled set of
-  the same size are dropped (weight below 0.1 / N): there they would almost never appear,
-  here each would become a centre of its own;
-* **mean-shift**: flat kernel of radius ``sqrt(7) * bandwidth`` (7.9 cm; the flat kernel
-  with the smoothing of a Gaussian of standard deviation ``bandwidth``: per-axis variance
-  r^2 / 7 in 3-D). ``MeanShift`` seeds at every point; we seed at the weighted mean of
-  every occupied cube of side ``cell_size`` radii (2 cm; doubled while there are more than
-  ``max_seeds`` cubes, i.e. while the belief is spread through the air), and at the
-  previous step's modes (warm start). Every seed climbs until it moves less than 1e-3
-  radii (``MeanShift``'s rule; seeds that meet climb on as one); centres closer than the
-  radius are suppressed, densest first (``MeanShift``'s rule). At most ``max_modes`` (40)
-  centres heavier than ``min_weight`` are kept, the densest: only a belief spread through
-  the air has more, and its bumps are noise;
-* **every centre is a component**, light ones included: an isolated particle is a centre
-  and a component of its own, as in ``MeanShift`` (folded into a mode instead, the 0.1 %
-  of the mass that the uniform re-draws leave far from everything inflates that mode's
-  covariance by an order of magnitude in volume and U by up to 2.4 nats);
-* **EM** (our weighted EM) starts as ``GaussianMixture`` does: means at the centres,
-  weights and covariances from a hard partition (``GaussianMixture``'s are k-means labels;
-  ours each particle's nearest centre), and runs until the mean log-likelihood gains less
-  than ``em_tol`` (1e-3, ``GaussianMixture``'s ``tol``), at most ``n_em_iter`` (20)
-  iterations, adding ``covariance_floor^2`` to every covariance's diagonal (a component
-  cannot be tighter than the filter resolves; it also bounds U below). Along a stretch of
-  edge the likelihood is nearly flat in where the components sit, so the EM stops close
-  to where it started and the start decides the result: from the last step's components
-  (``em_init="warm"``, available) our summary disagreed with the reference in 23 % of the
-  snapshots on an edge, from the partition in 15 %, the rate at which the reference
-  disagrees with itself under another resampling (benchmarks/RESULTS.md, section 1d);
-* the **modes** are the components heavier than ``min_weight`` (0.1 %), heaviest first,
-  so ``means[0]`` is x̂; the light components follow, heaviest first
-  (:class:`BeliefGMM` says how many are modes).
+**``kernel="gaussian"`` (the default)**:
 
-``kernel="gaussian"`` is the earlier summary, kept for comparison: Gaussian mean-shift of
-standard deviation ``bandwidth`` from ``n_seeds`` weight-proportional particles and the
-previous modes, a second pass for far mass, modes merged within 7.9 cm, particles farther
-than ``outlier_factor`` bandwidths from every mode grouped in 7.9 cm cubes of their own,
-and the EM warm-started from the last step's components (at most 7 iterations in the
-earlier tracker). It agreed with the reference in 35 % of the snapshots on an edge.
+* seeds: ``n_seeds`` particles picked deterministically in proportion to their weight
+  (systematic selection with offset 1/2, so no random stream is consumed), plus the
+  previous step's modes (warm start: the belief moves little per step);
+* Gaussian-kernel mean-shift of standard deviation ``bandwidth`` (at most 6 iterations);
+  a second pass is seeded from the particles farther than ``far_factor * bandwidth`` from
+  every mode when they carry more than ``far_weight`` of the mass, so that a long tail
+  (e.g. along an edge) is not folded into the heaviest component;
+* modes closer than ``merge_radius`` are one mode; the default, ``sqrt(7) * bandwidth``,
+  is the radius of the flat kernel that smooths as much as our Gaussian one (per-axis
+  variance r^2 / 7 in 3-D), which is also the radius within which scikit-learn's
+  ``MeanShift`` suppresses near-duplicate centres (merged at half a bandwidth, the bumps
+  of a flat ridge along an edge became a chain of overlapping components whose entropy
+  upper bound overstated U by up to a nat); at most ``max_modes`` modes (the densest);
+* **outliers**: particles farther than ``outlier_factor * bandwidth`` from every mode take
+  no part in the EM of the mode components; they are grouped in cubes of side
+  ``sqrt(7) * bandwidth``, each cube a component of its own (weighted mean and
+  covariance, plus the floor), as ``MeanShift`` leaves isolated points as clusters of
+  their own (folded into the nearest mode, the 0.1 % of mass that the uniform re-draws
+  leave far from everything inflates that mode's covariance by an order of magnitude in
+  volume and U by up to 2.4 nats);
+* EM starts from the modes with weights in proportion to the kernel density at each mode;
+  a mode near one of the previous step's components starts from that component's mean
+  and covariance (warm start), a new one from itself with ``bandwidth^2 I``; it runs
+  until converged (``em_tol``, at most ``n_em_iter`` (7) iterations), adds
+  ``covariance_floor^2`` to every covariance's diagonal (a component cannot be tighter
+  than the filter can resolve; it also bounds U below), and drops components lighter
+  than ``min_weight``.
+
+**``kernel="flat"``** computes, on the weighted particles, what scikit-learn's
+``MeanShift`` + ``GaussianMixture`` compute on a resampled (unweighted) copy of them (the
+reference of benchmarks/bench_belief_step.py), at 1/200 to 1/1000 of its cost:
+
+* particles expected to have fewer than ``prune`` (0.1) copies in a resampled set of the
+  same size are dropped: there they would almost never appear, here each would become a
+  centre of its own;
+* flat-kernel mean-shift of radius ``sqrt(7) * bandwidth`` (7.9 cm). ``MeanShift`` seeds
+  at every point; we seed at the weighted mean of every occupied cube of side
+  ``cell_size`` radii (2 cm; doubled while there are more than ``max_seeds`` (128) cubes,
+  i.e. while the belief is spread through the air), and at the previous step's modes.
+  Every seed climbs until it moves less than 1e-3 radii (``MeanShift``'s rule; seeds that
+  meet climb on as one); centres closer than the radius are suppressed, densest first
+  (``MeanShift``'s rule). At most ``max_modes`` (40) centres heavier than ``min_weight``
+  are kept, the densest;
+* every centre is a component, light ones included (an isolated particle is a component
+  of its own, as in ``MeanShift``);
+* our weighted EM starts as ``GaussianMixture`` does: means at the centres, weights and
+  covariances from a hard partition (``GaussianMixture``'s are k-means labels; ours each
+  particle's nearest centre), until the mean log-likelihood gains less than ``em_tol``,
+  at most ``n_em_iter`` (20) iterations. Along a stretch of edge the likelihood is nearly
+  flat in where the components sit, so the EM stops close to where it started and the
+  start decides the result: from the last step's components (``em_init="warm"``) the
+  summary disagreed with the reference in 23 % of 30 snapshots on an edge, from the
+  partition in 15 %, while two draws of the reference disagreed in 17 %;
+* the modes are the components heavier than ``min_weight`` (0.1 %).
+
+Why the Gaussian kernel stays the default (benchmarks/RESULTS.md, section 1d;
+docs/belief.md): the flat summary meets the agreement tolerances with the reference
+wherever the reference reproduces itself (22 of 23 snapshots; the Gaussian one 11 of
+29), but as configured here it costs the closed loop its 2x real-time margin (gmr 1.73x,
+greedy 1.45x), and the cheaper settings that restore the margin (at most 10 EM
+iterations, 64 seeds, 30 modes) cut recovery from a wrong belief from 10-11 to 2 of 24
+seeds, through the filter's localised jitter.
+
+The result lists the mode components first, heaviest first, so ``means[0]`` is x̂, then
+the other components, heaviest first (:class:`BeliefGMM` says how many are modes).
 """
 
 from __future__ import annotations
@@ -123,10 +150,11 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
                        bandwidth: float = DEFAULT_BANDWIDTH, *,
                        init_modes: np.ndarray | None = None,
                        init_covariances: np.ndarray | None = None,
-                       kernel: str = "flat", cell_size: float = 0.25,
+                       kernel: str = "gaussian", cell_size: float = 0.25,
                        max_seeds: int = 128, prune: float = 0.1, em_init: str = "labels",
+                       mean_shift_tol: float = 1e-3,
                        n_seeds: int = 32,
-                       n_em_iter: int = 20, em_tol: float = 1e-3,
+                       n_em_iter: int | None = None, em_tol: float = 1e-3,
                        covariance_floor: float = DEFAULT_COVARIANCE_FLOOR,
                        far_factor: float = 3.0, far_weight: float = 0.02,
                        min_weight: float = 1e-3, max_iter: int | None = None,
@@ -165,7 +193,7 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
     n_seeds : int
         Gaussian kernel: seeds drawn from the particles in proportion to weight.
     n_em_iter : int
-        EM iterations (at most; default 20).
+        EM iterations (at most; default 7 for the Gaussian kernel, 20 for the flat one).
     em_tol : float
         Stop the EM once the weighted mean log-likelihood gains less than this (nats per
         particle) in an iteration (default 1e-3, scikit-learn's ``tol``); 0 runs all
@@ -201,8 +229,7 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
         raise ValueError(f"kernel must be 'flat' or 'gaussian', not {kernel!r}")
     if em_init not in ("labels", "warm", "cold"):
         raise ValueError(f"em_init must be 'labels', 'warm' or 'cold', not {em_init!r}")
-    w = w / w.sum()
-    keep = w > (prune / len(w) if kernel == "flat" else 1e-9 * w.max())
+    keep = w > (prune * w.sum() / len(w) if kernel == "flat" else 1e-9 * w.max())
     x, w = x[keep], w[keep] / w[keep].sum()
     radius = FLAT_RADIUS * bandwidth
     mr = radius if merge_radius is None else float(merge_radius)
@@ -212,10 +239,12 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
     reg = covariance_floor ** 2
     fixed = (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)))
     flat = kernel == "flat"
+    if n_em_iter is None:
+        n_em_iter = 20 if flat else 7
     if flat:
         modes, dens = _flat_modes(x, w, radius, mr, cell_size, max_seeds, prev,
-                                  300 if max_iter is None else max_iter, min_weight,
-                                  max_modes)
+                                  300 if max_iter is None else max_iter, mean_shift_tol,
+                                  min_weight, max_modes)
         x_em, w_em = x, w
     else:
         modes, dens = _gaussian_modes(x, w, bandwidth, mr, n_seeds, prev,
@@ -280,7 +309,8 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
 
 def _flat_modes(x: np.ndarray, w: np.ndarray, radius: float, merge_radius: float,
                 cell_size: float, max_seeds: int, prev: np.ndarray | None, max_iter: int,
-                min_weight: float, max_modes: int) -> tuple[np.ndarray, np.ndarray]:
+                tol: float, min_weight: float, max_modes: int
+                ) -> tuple[np.ndarray, np.ndarray]:
     """scikit-learn's ``MeanShift`` on weighted particles: the centres, densest first,
     and the mass within ``radius`` of each.
 
@@ -300,7 +330,7 @@ def _flat_modes(x: np.ndarray, w: np.ndarray, radius: float, merge_radius: float
     if prev is not None:
         seeds = np.concatenate([prev, seeds])
     centres, dens = weighted_mean_shift(x, w, seeds, radius, kernel="flat",
-                                        max_iter=max_iter, tol=1e-3,
+                                        max_iter=max_iter, tol=tol,
                                         merge_radius=merge_radius, merge_seeds=False)
     if np.count_nonzero(dens >= min_weight) > max_modes:
         # Spread through the air, the density has a bump every few centimetres, all of

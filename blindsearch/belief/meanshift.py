@@ -130,7 +130,8 @@ def weighted_mean_shift(points: np.ndarray, weights: np.ndarray, seeds: np.ndarr
         new[ok] = mom[ok, :3] / den[ok, None]
         shift = np.sqrt(np.sum((new - sa) ** 2, axis=1))
         s[idx] = new
-        active[idx[shift <= thr]] = False
+        # MeanShift stops at <= thr; the warm-started (merged-seed) variant at < thr.
+        active[idx[shift <= thr if not merge_seeds else shift < thr]] = False
         if not merge_seeds and len(s) > 1:
             # Seeds that met (to within the stopping distance) follow the same path
             # from here: keep one.

@@ -91,10 +91,11 @@ class BeliefTracker:
     covariance_floor : float
         Smallest component standard deviation (m), default 0.002.
     n_em_iter, n_seeds : int
-        Belief-GMM settings (see :func:`fit_belief_mixture`).
+        Belief-GMM settings (see :func:`fit_belief_mixture`; ``n_em_iter`` None: the
+        kernel's default).
     gmm : dict, optional
-        Further :func:`fit_belief_mixture` settings, e.g. ``{"kernel": "gaussian",
-        "n_em_iter": 7}`` for the earlier summary.
+        Further :func:`fit_belief_mixture` settings, e.g. ``{"kernel": "flat"}`` for the
+        summary that agrees with scikit-learn's MeanShift + GaussianMixture.
     **filter_params
         Passed to :class:`ParticleFilter` (``likelihood_floor``, ``resample_threshold``,
         ``resampler``, ``kernel``, ``jitter_cap``, ``n_moves``, ``uniform_fraction``,
@@ -107,7 +108,7 @@ class BeliefTracker:
                  motion: MotionModel = HUMAN_MOTION, dt: float = 0.01,
                  bandwidth: float = DEFAULT_BANDWIDTH,
                  covariance_floor: float = DEFAULT_COVARIANCE_FLOOR,
-                 n_em_iter: int = 20, n_seeds: int = 32, gmm: dict[str, Any] | None = None,
+                 n_em_iter: int | None = None, n_seeds: int = 32, gmm: dict[str, Any] | None = None,
                  **filter_params: Any):
         unknown = set(filter_params) - set(_FILTER_KEYS)
         if unknown:
@@ -117,7 +118,7 @@ class BeliefTracker:
         self.dt = float(dt)
         self.bandwidth = float(bandwidth)
         self.covariance_floor = float(covariance_floor)
-        self.n_em_iter = int(n_em_iter)
+        self.n_em_iter = None if n_em_iter is None else int(n_em_iter)
         self.n_seeds = int(n_seeds)
         self.gmm = dict(gmm or {})
         self.filter = ParticleFilter(scene, n_particles, rng, init=init, **filter_params)
