@@ -238,3 +238,19 @@ def test_belief_gmm_rejects_unknown_settings():
         fit_belief_gmm(x, np.ones(50), 0.03, kernel="epanechnikov")
     with pytest.raises(ValueError, match="em_init"):
         fit_belief_gmm(x, np.ones(50), 0.03, kernel="flat", em_init="kmeans")
+
+
+def test_tracker_passes_its_gmm_settings_to_the_summary():
+    from blindsearch.belief import BeliefTracker
+    from blindsearch.scene import Scene
+
+    scene = Scene.default()
+    with pytest.raises(ValueError, match="kernel"):
+        BeliefTracker(scene, 200, 0, gmm={"kernel": "bogus"})
+    a = BeliefTracker(scene, 300, 0, init=scene.start_region("above"))
+    b = BeliefTracker(scene, 300, 0, init=scene.start_region("above"), gmm={"kernel": "flat"})
+    sa, sb = a.step([0.0, 0.0, -0.002], [0, 0, 0, 1]), b.step([0.0, 0.0, -0.002], [0, 0, 0, 1])
+    # Same particles (the summary does not touch the filter before a resampling), other
+    # summaries: the flat one caps its centres differently in a belief spread in the air.
+    np.testing.assert_array_equal(a.particles, b.particles)
+    assert np.isfinite(sb.U) and sb.U != sa.U

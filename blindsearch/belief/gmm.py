@@ -178,7 +178,7 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
         The covariances of ``init_modes``; used by ``em_init="warm"`` (and the Gaussian
         kernel): the densest mode within ``merge_radius`` of one starts the EM from that
         component's mean and covariance.
-    kernel : {"flat", "gaussian"}
+    kernel : {"gaussian", "flat"}
         The mean-shift kernel and with it the algorithm (module docstring).
     cell_size : float
         Flat kernel: side of the seeding cubes, in radii (default 0.25: 2 cm).
@@ -190,6 +190,9 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
         Flat kernel: the EM's start: the nearest-centre partition's weights and
         covariances (default), the previous components (``init_covariances``), or
         ``bandwidth^2 I`` with weights from the density.
+    mean_shift_tol : float
+        Flat kernel: a seed stops once it moves less than this many radii (default 1e-3,
+        ``MeanShift``'s).
     n_seeds : int
         Gaussian kernel: seeds drawn from the particles in proportion to weight.
     n_em_iter : int
@@ -241,16 +244,15 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
     flat = kernel == "flat"
     if n_em_iter is None:
         n_em_iter = 20 if flat else 7
+    x_em, w_em = x, w  # the EM's particles
     if flat:
         modes, dens = _flat_modes(x, w, radius, mr, cell_size, max_seeds, prev,
                                   300 if max_iter is None else max_iter, mean_shift_tol,
                                   min_weight, max_modes)
-        x_em, w_em = x, w
     else:
         modes, dens = _gaussian_modes(x, w, bandwidth, mr, n_seeds, prev,
                                       6 if max_iter is None else max_iter, far_factor,
                                       far_weight, max_modes)
-        x_em, w_em = x, w
         if outlier_factor is not None:
             d2 = cdist(x, modes, "sqeuclidean").min(axis=1)
             lone = d2 > (outlier_factor * bandwidth) ** 2
@@ -292,7 +294,7 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
     pi, mu, cov, _ = weighted_em(x_em, w_em, pi0, mu0, cov0, n_iter=n_em_iter, tol=em_tol,
                                  reg_covar=reg, min_weight=0.0 if flat else min_weight)
     pi = pi * w_em.sum()  # the EM's particles carry this much of the mass
-    # The modes (with the flat kernel, the EM components of at least min_weight) first,
+    # The modes (with the flat kernel, the EM components heavier than min_weight) first,
     # heaviest first; then the rest (light centres, outlier cubes), heaviest first.
     wk = np.concatenate([pi, fixed[0]])
     mk = np.concatenate([mu, fixed[1]])
