@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import functools
 import json
 import os
 import sys
@@ -42,9 +41,7 @@ from threadpoolctl import threadpool_limits
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from bench_belief_step import _path, reference_step  # noqa: E402
 
-import blindsearch.belief.tracker as tracker_module  # noqa: E402
 from blindsearch.belief import BeliefTracker  # noqa: E402
-from blindsearch.belief.gmm import fit_belief_mixture  # noqa: E402
 from blindsearch.scene import Scene  # noqa: E402
 
 
@@ -66,15 +63,13 @@ def _snapshots(seed: int, every: int, n_draws: int, gmm: dict) -> list[dict]:
     """Every ``every``-th step of the scripted search from one seed: our step and
     ``n_draws`` reference steps from the same state (the first on the filter's own random
     stream, the others resampled with other offsets)."""
-    if gmm:  # the tracker's own settings, overridden
-        tracker_module.fit_belief_mixture = functools.partial(_fit_with, overrides=gmm)
     scene = Scene.default()
     path = _path()
     sens = scene.sensation(path)
     rows = []
     with threadpool_limits(1):
         tr = BeliefTracker(scene, 1000, np.random.default_rng(seed),
-                           init=scene.start_region("above"))
+                           init=scene.start_region("above"), gmm=gmm)
         radius = float(np.sqrt(7.0)) * tr.bandwidth
         half = tr.bandwidth / 2
         for i in range(1, len(path)):
@@ -136,6 +131,8 @@ def main() -> None:
                 "p90": round(float(np.quantile(v, 0.9)), 3), "max": round(float(v.max()), 3)}
 
     def rates(rs):
+        if not rs:
+            return {"n": 0}
         return {"n": len(rs),
                 "ours_vs_reference": round(float(np.mean([r["agree_rate"] for r in rs])), 3),
                 "reference_vs_itself": round(float(np.mean([r["self_rate"] for r in rs])), 3)}
@@ -156,11 +153,6 @@ def main() -> None:
         "rows": rows,
     }
     print(json.dumps(out, indent=1))
-
-
-def _fit_with(*a, overrides: dict, **k):
-    k.update(overrides)
-    return fit_belief_mixture(*a, **k)
 
 
 if __name__ == "__main__":

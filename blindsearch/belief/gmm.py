@@ -82,7 +82,7 @@ import numpy as np
 from scipy.spatial.distance import cdist
 
 from blindsearch.belief.em import labelled_moments, weighted_em
-from blindsearch.belief.meanshift import merge_points, weighted_mean_shift
+from blindsearch.belief.meanshift import grid_keys, merge_points, weighted_mean_shift
 
 DEFAULT_BANDWIDTH = 0.03
 """Mean-shift bandwidth (m): the Gaussian kernel's standard deviation; above the filter's
@@ -232,7 +232,8 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
         raise ValueError(f"kernel must be 'flat' or 'gaussian', not {kernel!r}")
     if em_init not in ("labels", "warm", "cold"):
         raise ValueError(f"em_init must be 'labels', 'warm' or 'cold', not {em_init!r}")
-    keep = w > (prune * w.sum() / len(w) if kernel == "flat" else 1e-9 * w.max())
+    flat = kernel == "flat"
+    keep = w > (prune * w.sum() / len(w) if flat else 1e-9 * w.max())
     x, w = x[keep], w[keep] / w[keep].sum()
     radius = FLAT_RADIUS * bandwidth
     mr = radius if merge_radius is None else float(merge_radius)
@@ -241,7 +242,6 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
         prev = np.asarray(init_modes, dtype=float).reshape(-1, 3)
     reg = covariance_floor ** 2
     fixed = (np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)))
-    flat = kernel == "flat"
     if n_em_iter is None:
         n_em_iter = 20 if flat else 7
     x_em, w_em = x, w  # the EM's particles
@@ -318,17 +318,18 @@ def _flat_modes(x: np.ndarray, w: np.ndarray, radius: float, merge_radius: float
 
     Every occupied cube of side ``cell_size * radius`` (doubled until there are at most
     ``max_seeds`` cubes) seeds at its particles' weighted mean, and so do the previous
-    modes; each seed climbs the flat kernel until it moves less than ``1e-3 * radius``
-    (``MeanShift``'s rule); the centres are suppressed within ``merge_radius``, densest
-    first. ``MeanShift`` seeds at every point: the cubes (2 cm by default) give the same
-    centres at a fraction of the cost, because seeds that close climb to the same centre
-    or to centres that the suppression merges.
+    modes; each seed climbs the flat kernel until it moves less than ``tol * radius``
+    (``MeanShift``'s rule at the default 1e-3); the centres are suppressed within
+    ``merge_radius``, densest first. ``MeanShift`` seeds at every point: the cubes (2 cm
+    by default) give the same centres at a fraction of the cost, because seeds that close
+    climb to the same centre or to centres that the suppression merges.
     """
     side = cell_size * radius
-    seeds = cell_means(x, w, side)
-    while len(seeds) > max_seeds:
+    lab, k = _cells(x, side)
+    while k > max_seeds:
         side *= 2.0
-        seeds = cell_means(x, w, side)
+        lab, k = _cells(x, side)
+    seeds = labelled_moments(x, w, lab, k)[1]
     if prev is not None:
         seeds = np.concatenate([prev, seeds])
     centres, dens = weighted_mean_shift(x, w, seeds, radius, kernel="flat",
@@ -367,19 +368,9 @@ def _gaussian_modes(x: np.ndarray, w: np.ndarray, bandwidth: float, merge_radius
     return modes, dens
 
 
-def cell_means(x: np.ndarray, w: np.ndarray, side: float) -> np.ndarray:
-    """The weighted mean of the points in each occupied cube of the given side."""
-    _, mu, _ = labelled_moments(x, w, *_cells(x, side))
-    return mu
-
-
 def _cells(x: np.ndarray, side: float) -> tuple[np.ndarray, int]:
     """Each point's cube label in [0, k) and the number k of occupied cubes."""
-    cell = np.floor(x / side).astype(np.int64)
-    cell -= cell.min(axis=0)
-    span = cell.max(axis=0) + 1
-    _, lab = np.unique((cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2],
-                       return_inverse=True)
+    _, lab = np.unique(grid_keys(np.floor(x / side).astype(np.int64)), return_inverse=True)
     return lab, int(lab.max()) + 1
 
 

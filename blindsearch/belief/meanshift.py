@@ -37,6 +37,14 @@ def merge_points(points: np.ndarray, scores: np.ndarray, radius: float) -> np.nd
     return order[np.asarray(keep, dtype=np.int64)]
 
 
+def grid_keys(cells: np.ndarray) -> np.ndarray:
+    """One int64 key per row of integer grid coordinates ``cells`` (N, 3): equal rows,
+    equal keys."""
+    c = cells - cells.min(axis=0)
+    span = c.max(axis=0) + 1
+    return (c[:, 0] * span[1] + c[:, 1]) * span[2] + c[:, 2]
+
+
 def kernel_moments(points: np.ndarray, weights: np.ndarray, bandwidth: float,
                    kernel: str = "gaussian") -> Callable[[np.ndarray], np.ndarray]:
     """``moments(s)`` -> (S, 4): ``sum_i w_i k(|x_i - s|) x_i`` and ``sum_i w_i k(.)`` at
@@ -135,10 +143,7 @@ def weighted_mean_shift(points: np.ndarray, weights: np.ndarray, seeds: np.ndarr
         if not merge_seeds and len(s) > 1:
             # Seeds that met (to within the stopping distance) follow the same path
             # from here: keep one.
-            c = np.round(s / thr).astype(np.int64)
-            c -= c.min(axis=0)
-            span = c.max(axis=0) + 1
-            _, first = np.unique((c[:, 0] * span[1] + c[:, 1]) * span[2] + c[:, 2],
+            _, first = np.unique(grid_keys(np.round(s / thr).astype(np.int64)),
                                  return_index=True)
             if len(first) < len(s):
                 first.sort()
