@@ -101,7 +101,7 @@ DEFAULT_OUTLIER_FACTOR = 4.0
 
 @dataclass(frozen=True)
 class BeliefGMM:
-    """A fitted belief GMM: mode components first (heaviest first), then outliers.
+    """A fitted belief GMM: mode components first (heaviest first), then the rest.
 
     Attributes
     ----------
@@ -111,7 +111,8 @@ class BeliefGMM:
     covariances : (K, 3, 3) array
     n_modes : int
         The first ``n_modes`` components sit on modes of the particle density; the rest
-        hold the outlying particles.
+        hold the outlying particles (Gaussian kernel: cubes of them; flat kernel: the
+        components lighter than ``min_weight``).
     """
 
     weights: np.ndarray
