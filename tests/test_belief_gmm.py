@@ -12,7 +12,7 @@ from sklearn.mixture import GaussianMixture
 
 from blindsearch.belief import fit_belief_gmm
 from blindsearch.belief.em import component_logpdf, weighted_em
-from blindsearch.belief.linalg3 import det3, inv3, max_eigval_sym3, sym3_quadform
+from blindsearch.belief.linalg3 import det3, max_eigval_sym3, sym3_cofactors, sym3_quadform
 from blindsearch.belief.meanshift import weighted_mean_shift
 
 
@@ -20,8 +20,10 @@ def test_closed_form_3x3():
     rng = np.random.default_rng(0)
     a = rng.normal(size=(50, 3, 3))
     s = a @ np.swapaxes(a, 1, 2) + 0.1 * np.eye(3)
-    inv, det = inv3(s)
-    assert np.allclose(inv, np.linalg.inv(s))
+    iu = ([0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2])
+    c6, det = sym3_cofactors(s[:, iu[0], iu[1]].T)
+    inv = np.linalg.inv(s)
+    assert np.allclose(c6 / det, inv[:, iu[0], iu[1]].T)
     assert np.allclose(det, np.linalg.det(s)) and np.allclose(det3(s), det)
     assert np.allclose(max_eigval_sym3(s), np.linalg.eigvalsh(s)[:, -1])
     assert np.allclose(max_eigval_sym3(np.eye(3)[None] * 2.0), 2.0)

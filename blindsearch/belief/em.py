@@ -2,20 +2,27 @@
 ``GaussianMixture`` takes no sample weights).
 
 Vectorised: the E-step's log-densities ``log pi_k + log N(x_i | mu_k, Sigma_k)`` for every
-particle and component are one (N, 10) x (10, K) matrix product over the monomials
+component and particle are one (K, 10) x (10, N) matrix product over the monomials
 (x_a x_b, x_a, 1), the normaliser folded into the constant monomial's coefficient; the
 M-step's sufficient statistics (sum r, sum r x, sum r x x^T) are one (K, N) x (N, 10)
-product with the same monomials. Inverses and determinants are closed-form 3x3
-(:mod:`linalg3`). The M-step matches scikit-learn's (``reg_covar`` added to the
-diagonal), so with integer weights it reproduces ``GaussianMixture`` fitted on the
-replicated data.
+product with the same monomials. The covariances are carried as their six unique entries
+and inverted by the adjugate on whole rows (:func:`_coef6`), a dozen array operations for
+any K. The M-step matches scikit-learn's (``reg_covar`` added to the diagonal), so with
+integer weights it reproduces ``GaussianMixture`` fitted on the replicated data.
+
+Speed (benchmarks/RESULTS.md, section 1e): the particles run along the arrays' fast axis
+(the log-sum-exp's reductions over the components are then vectorised: a max over the
+short rows of an (N, K) array cost more than the ``exp``), and the exponent is clipped at
+-80 before the ``exp``: far particles sit hundreds to thousands of nats below a tight
+component, where numpy's ``exp`` takes its underflow path (ten times slower) and the
+products with the subnormal results that it returns are slower still.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from blindsearch.belief.linalg3 import inv3
+from blindsearch.belief.linalg3 import SYM3_FULL, sym3_cofactors
 
 LOG_2PI = float(np.log(2.0 * np.pi))
 _IU = (np.array([0, 1, 2, 0, 0, 1]), np.array([0, 1, 2, 1, 2, 2]))
@@ -34,17 +41,23 @@ def _monomials(x: np.ndarray) -> np.ndarray:
     return f
 
 
-def _maha_coef(means: np.ndarray, covariances: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _coef6(means_t: np.ndarray, cov6: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(10, K) coefficients with ``monomials(x) @ coef`` = squared Mahalanobis distances,
-    and the (K,) determinants."""
-    prec, det = inv3(covariances)
-    k = len(means)
-    coef = np.empty((10, k))
-    coef[0:6] = prec[:, _IU[0], _IU[1]].T
-    pm = np.einsum("kab,kb->ka", prec, means)
-    coef[6:9] = -2.0 * pm.T
-    coef[9] = np.einsum("ka,ka->k", pm, means)
+    and the (K,) determinants, from the means (3, K) and the covariances' six unique
+    entries (6, K) (:func:`~blindsearch.belief.linalg3.sym3_cofactors`' order)."""
+    c6, det = sym3_cofactors(cov6)
+    coef = np.empty((10, means_t.shape[1]))
+    np.divide(c6, det, out=coef[0:6])
+    pm = np.einsum("abk,bk->ak", coef[0:6][SYM3_FULL], means_t)  # precision @ mean
+    coef[9] = np.einsum("ak,ak->k", pm, means_t)
+    np.multiply(pm, -2.0, out=coef[6:9])
     return coef, det
+
+
+def _maha_coef(means: np.ndarray, covariances: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_coef6` from means (K, 3) and (symmetric) covariances (K, 3, 3)."""
+    return _coef6(np.asarray(means, dtype=float).T,
+                  np.asarray(covariances, dtype=float)[:, _IU[0], _IU[1]].T)
 
 
 def component_logpdf(x: np.ndarray, means: np.ndarray, covariances: np.ndarray,
@@ -107,43 +120,50 @@ def weighted_em(x: np.ndarray, sample_weights: np.ndarray, weights: np.ndarray,
     xc = x - center
     pi = np.asarray(weights, dtype=float).copy()
     mu = np.asarray(means, dtype=float) - center
-    cov = np.asarray(covariances, dtype=float).copy()
-    feats = _monomials(xc)
-    eye = np.eye(3)
+    # Covariances as their six unique entries, (K, 6): symmetric by construction.
+    c6 = np.asarray(covariances, dtype=float)[:, _IU[0], _IU[1]]
+    # (10, N): the E-step's products run over the particles in the fast (contiguous)
+    # axis, so the log-sum-exp's reductions over the components are vectorised.
+    feats = np.ascontiguousarray(_monomials(xc).T)
     prev = -np.inf
     ll = -np.inf
     for _ in range(max(n_iter, 0)):
-        # log pi_k + log N(x_i | k) = feats @ coef: -1/2 Mahalanobis, the normaliser and
+        # log pi_k + log N(x_i | k) = coef^T feats: -1/2 Mahalanobis, the normaliser and
         # log pi_k go into the constant monomial's row.
-        coef, det = _maha_coef(mu, cov)
+        coef, det = _coef6(mu.T, c6.T)
         coef *= -0.5
         coef[9] += np.log(np.maximum(pi, 1e-300)) - 0.5 * (3.0 * LOG_2PI + np.log(det))
-        e = feats @ coef
-        # Log-sum-exp and responsibilities from one in-place exp: r_ik = e_ik / sum_k e_ik.
-        m = np.max(e, axis=1, keepdims=True)
+        e = coef.T @ feats  # (K, N)
+        # Log-sum-exp and responsibilities from one in-place exp: r_ki = e_ki / sum_k e_ki.
+        m = np.max(e, axis=0)
         m[~np.isfinite(m)] = 0.0
         e -= m
+        # exp(-80) is 2e-35, nothing next to the column's 1; numpy's exp is ten times
+        # slower where it underflows (below -745, where a tight component's Mahalanobis
+        # distance puts most far particles), and the products with what underflows to a
+        # subnormal number are slower still.
+        np.maximum(e, -80.0, out=e)
         np.exp(e, out=e)
-        tot = e.sum(axis=1)
-        ll = float(w @ (m[:, 0] + np.log(tot)))
-        e *= (w / tot)[:, None]  # responsibilities times sample weights: rows sum to w_i
-        # Sufficient statistics in one product: feats' columns are x_a^2, 2 x_a x_b, x_a, 1.
-        st = e.T @ feats  # (K, 10)
+        tot = e.sum(axis=0)
+        ll = float(w @ (m + np.log(tot)))
+        e *= w / tot  # responsibilities times sample weights: columns sum to w_i
+        # Sufficient statistics in one product: feats' rows are x_a^2, 2 x_a x_b, x_a, 1.
+        st = e @ feats.T  # (K, 10)
         nk = st[:, 9] + 10.0 * np.finfo(float).eps
         mu = st[:, 6:9] / nk[:, None]
-        m6 = st[:, 0:6] / nk[:, None]
-        m6[:, 3:6] *= 0.5
+        c6 = st[:, 0:6] / nk[:, None]
+        c6[:, 3:6] *= 0.5
         # Second moments minus mean outer products (centred data keeps this accurate).
-        cov = np.empty((len(nk), 3, 3))
-        cov[:, _IU[0], _IU[1]] = m6
-        cov[:, _IU[1], _IU[0]] = m6
-        cov -= mu[:, :, None] * mu[:, None, :]
-        cov = 0.5 * (cov + np.swapaxes(cov, 1, 2)) + reg_covar * eye
+        c6 -= mu[:, _IU[0]] * mu[:, _IU[1]]
+        c6[:, 0:3] += reg_covar
         pi = nk / nk.sum()
         if min_weight > 0 and np.any(pi < min_weight) and np.any(pi >= min_weight):
             keep = pi >= min_weight
-            pi, mu, cov = pi[keep] / pi[keep].sum(), mu[keep], cov[keep]
+            pi, mu, c6 = pi[keep] / pi[keep].sum(), mu[keep], c6[keep]
         if tol > 0 and abs(ll - prev) < tol:
             break
         prev = ll
+    cov = np.empty((len(pi), 3, 3))
+    cov[:, _IU[0], _IU[1]] = c6
+    cov[:, _IU[1], _IU[0]] = c6
     return pi, mu + center, cov, ll

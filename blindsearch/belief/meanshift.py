@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from scipy.spatial.distance import cdist
 
 
 def merge_points(points: np.ndarray, scores: np.ndarray, radius: float) -> np.ndarray:
@@ -26,14 +27,20 @@ def merge_points(points: np.ndarray, scores: np.ndarray, radius: float) -> np.nd
         return np.zeros(0, dtype=np.int64)
     order = np.argsort(-scores, kind="stable")
     p = points[order]
-    d2 = np.sum((p[:, None, :] - p[None, :, :]) ** 2, axis=-1)
-    close = d2 < radius * radius
-    alive = np.ones(len(p), dtype=bool)
+    close = cdist(p, p, "sqeuclidean") < radius * radius
+    ii, jj = np.nonzero(np.triu(close, 1))  # close pairs, better point first
+    if not len(ii):
+        return order
+    later: list[list[int]] = [[] for _ in range(len(p))]
+    for a, b in zip(ii.tolist(), jj.tolist(), strict=True):
+        later[a].append(b)
+    dead = bytearray(len(p))
     keep = []
     for i in range(len(p)):
-        if alive[i]:
+        if not dead[i]:
             keep.append(i)
-            alive &= ~close[i]
+            for j in later[i]:
+                dead[j] = 1
     return order[np.asarray(keep, dtype=np.int64)]
 
 
@@ -75,7 +82,7 @@ def kernel_moments(points: np.ndarray, weights: np.ndarray, bandwidth: float,
             np.minimum(t, 0.0, out=t)
             np.exp(t, out=t)
         else:
-            t = (t <= bandwidth ** 2).astype(float)
+            np.less_equal(t, bandwidth ** 2, out=t)  # 1.0 inside the ball, 0.0 outside
         m = t @ xw
         m[:, :3] += m[:, 3:4] * center  # back to world coordinates
         return m
@@ -126,23 +133,24 @@ def weighted_mean_shift(points: np.ndarray, weights: np.ndarray, seeds: np.ndarr
         s = s[merge_points(s, moments(s)[:, 3], merge_radius)]
     active = np.ones(len(s), dtype=bool)
     thr = tol * bandwidth
+    thr2 = thr * thr
     for _ in range(max_iter):
-        if not active.any():
-            break
         idx = np.flatnonzero(active)
+        if not len(idx):
+            break
         sa = s[idx]
         mom = moments(sa)
-        den = mom[:, 3]
-        ok = den > 0
-        new = sa.copy()
-        new[ok] = mom[ok, :3] / den[ok, None]
-        shift = np.sqrt(np.sum((new - sa) ** 2, axis=1))
+        den = mom[:, 3:]
+        new = np.divide(mom[:, :3], den, out=sa.copy(), where=den > 0)
+        d = new - sa
+        shift2 = np.einsum("ij,ij->i", d, d)
         s[idx] = new
         # MeanShift stops at <= thr; the warm-started (merged-seed) variant at < thr.
-        active[idx[shift <= thr if not merge_seeds else shift < thr]] = False
-        if not merge_seeds and len(s) > 1:
+        active[idx[shift2 <= thr2 if not merge_seeds else shift2 < thr2]] = False
+        if not merge_seeds and len(idx) > 8:
             # Seeds that met (to within the stopping distance) follow the same path
-            # from here: keep one.
+            # from here: keep one (with a few seeds left the check costs more than it
+            # saves; the final suppression merges what is left).
             _, first = np.unique(grid_keys(np.round(s / thr).astype(np.int64)),
                                  return_index=True)
             if len(first) < len(s):
