@@ -22,6 +22,7 @@ Usage::
 
     python benchmarks/bench_loop.py [--model DIR] [--seconds 20] [--runs-per-region 1]
         [--belief-every 1,2,4] [--controllers gmr,greedy] [--profile OUT.prof]
+        [--gmm JSON]
 
 ``--profile`` runs one gmr episode (front region, the first ``--belief-every`` rate) under
 cProfile instead and prints the 25 most expensive functions (cumulative and own time).
@@ -34,6 +35,7 @@ cost the model's source does not matter, its size K does).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import time
 from pathlib import Path
@@ -71,13 +73,13 @@ CONTROL_RATE = 100.0
 UNIFORM_RATE = 0.1  # run_episode's default recovery particles per second
 
 
-def one_run(controller, scene, region, seed, n, belief_every, seconds, arm):
+def one_run(controller, scene, region, seed, n, belief_every, seconds, arm, gmm=None):
     rng = np.random.default_rng(seed)
     r_tr = np.random.default_rng(seed + 1000)
     tracker = BeliefTracker(scene, n_particles=n, rng=r_tr, init=scene.start_region(region),
                             motion=ROBOT_MOTION, dt=belief_every / CONTROL_RATE,
                             uniform_fraction=min(0.5, UNIFORM_RATE * belief_every
-                                                 / CONTROL_RATE))
+                                                 / CONTROL_RATE), gmm=gmm)
     filt, belief, ctrl, phys = Stopwatch(), Stopwatch(), Stopwatch(), Stopwatch()
     # the filter's own steps inside the tracker; the rest of step() is the GMM
     tracker.filter.predict = filt.wrap(tracker.filter.predict)
@@ -105,7 +107,7 @@ def profile(model, scene, args) -> None:
     c = make_controller("gmr" if model is not None else "greedy", model=model, scene=scene)
     with cProfile.Profile() as pr:
         r = one_run(c, scene, scene.start_regions[0].name, 0, args.particles,
-                    int(args.belief_every.split(",")[0]), args.seconds, args.arm)
+                    int(args.belief_every.split(",")[0]), args.seconds, args.arm, args.gmm)
     pr.dump_stats(args.profile)
     print(f"# profile of one run: {r['sim']:.1f} s simulated, {r['cpu']:.1f} CPU s "
           f"({r['steps']} periods)")
@@ -124,6 +126,9 @@ def main() -> None:
     ap.add_argument("--belief-every", default="1,2,4")
     ap.add_argument("--controllers", default="gmr,greedy")
     ap.add_argument("--profile", default=None, metavar="OUT.prof")
+    ap.add_argument("--gmm", type=json.loads, default=None, metavar="JSON",
+                    help="belief-GMM settings (fit_belief_mixture keywords), e.g. "
+                         "'{\"kernel\": \"gaussian\"}'")
     args = ap.parse_args()
     scene = Scene.default()
     model_path = args.model or (str(SHARED_MODEL) if SHARED_MODEL.is_dir() else None)
@@ -134,7 +139,8 @@ def main() -> None:
         return
     print(f"# closed loop, {args.particles} particles, arm {args.arm}, one core "
           f"(os.cpu_count()={os.cpu_count()}), model {model_path} "
-          f"(K={getattr(model, 'n_components', '-')}), {args.seconds:g} s budget per run")
+          f"(K={getattr(model, 'n_components', '-')}), {args.seconds:g} s budget per run, "
+          f"belief GMM {args.gmm or 'default'}")
     print(f"# load average at start: {_load()}")
     print("| controller | belief rate | runs | sim s | wall s | CPU s | real-time x (wall) | "
           "real-time x (CPU) | physics ms | controller ms | filter ms | belief GMM ms | "
@@ -154,7 +160,7 @@ def main() -> None:
                     for j in range(args.runs_per_region):
                         c = make_controller(cname, model=model, scene=scene)
                         rows.append(one_run(c, scene, region, 100 * i + j, args.particles,
-                                            be, args.seconds, args.arm))
+                                            be, args.seconds, args.arm, args.gmm))
                 tot = {k: sum(r[k] for r in rows) for k in rows[0] if k != "reached"}
                 per = 1000.0 / tot["steps"]
                 rtf = tot["sim"] / tot["cpu"]
