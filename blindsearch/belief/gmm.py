@@ -61,13 +61,14 @@ reference of benchmarks/bench_belief_step.py), at 1/200 to 1/1000 of its cost:
   partition in 15 %, while two draws of the reference disagreed in 17 %;
 * the modes are the components heavier than ``min_weight`` (0.1 %).
 
-Why the Gaussian kernel stays the default (benchmarks/RESULTS.md, section 1d;
+Why the Gaussian kernel stays the default (benchmarks/RESULTS.md, sections 1d and 1e;
 docs/belief.md): the flat summary meets the agreement tolerances with the reference
 wherever the reference reproduces itself (22 of 23 snapshots; the Gaussian one 11 of
-29), but as configured here it costs the closed loop its 2x real-time margin (gmr 1.73x,
-greedy 1.45x), and the cheaper settings that restore the margin (at most 10 EM
-iterations, 64 seeds, 30 modes) cut recovery from a wrong belief from 10-11 to 2 of 24
-seeds, through the filter's localised jitter.
+29), and since the EM and mean-shift speed-ups of 16 Dec it costs the closed loop what the
+Gaussian summary cost before them (0.91x / 1.01x of 4a75004's time per control period,
+greedy / gmr) with the same recovery from a wrong belief (11 of 24 seeds); but in the
+closed loop's teleport scenario (greedy, the tip moved 49 cm into the air) it recovered in
+0 of 16 seeds, the Gaussian summary in 3.
 
 The result lists the mode components first, heaviest first, so ``means[0]`` is x̂, then
 the other components, heaviest first (:class:`BeliefGMM` says how many are modes).
