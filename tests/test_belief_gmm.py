@@ -12,7 +12,13 @@ from sklearn.mixture import GaussianMixture
 
 from blindsearch.belief import fit_belief_gmm
 from blindsearch.belief.em import component_logpdf, weighted_em
-from blindsearch.belief.linalg3 import det3, max_eigval_sym3, sym3_cofactors, sym3_quadform
+from blindsearch.belief.linalg3 import (
+    SYM3_IU,
+    det3,
+    max_eigval_sym3,
+    sym3_cofactors,
+    sym3_quadform,
+)
 from blindsearch.belief.meanshift import weighted_mean_shift
 
 
@@ -20,7 +26,8 @@ def test_closed_form_3x3():
     rng = np.random.default_rng(0)
     a = rng.normal(size=(50, 3, 3))
     s = a @ np.swapaxes(a, 1, 2) + 0.1 * np.eye(3)
-    iu = ([0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2])
+    iu = ([0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2])  # 00, 11, 22, 01, 02, 12
+    assert np.array_equal(SYM3_IU, iu)
     c6, det = sym3_cofactors(s[:, iu[0], iu[1]].T)
     inv = np.linalg.inv(s)
     assert np.allclose(c6 / det, inv[:, iu[0], iu[1]].T)
@@ -28,8 +35,7 @@ def test_closed_form_3x3():
     assert np.allclose(max_eigval_sym3(s), np.linalg.eigvalsh(s)[:, -1])
     assert np.allclose(max_eigval_sym3(np.eye(3)[None] * 2.0), 2.0)
     d = rng.normal(size=(50, 3))
-    q, det6 = sym3_quadform(tuple(s[:, a, b] for a, b in
-                                  ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))), d)
+    q, det6 = sym3_quadform(s[:, iu[0], iu[1]].T, d)
     assert np.allclose(q, np.einsum("pa,pab,pb->p", d, np.linalg.inv(s), d))
     assert np.allclose(det6, np.linalg.det(s))
 

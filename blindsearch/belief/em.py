@@ -22,10 +22,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from blindsearch.belief.linalg3 import SYM3_FULL, sym3_cofactors
+from blindsearch.belief.linalg3 import SYM3_FULL, SYM3_IU, sym3_cofactors
 
 LOG_2PI = float(np.log(2.0 * np.pi))
-_IU = (np.array([0, 1, 2, 0, 0, 1]), np.array([0, 1, 2, 1, 2, 2]))
 
 
 def _monomials(x: np.ndarray) -> np.ndarray:
@@ -57,7 +56,7 @@ def _coef6(means_t: np.ndarray, cov6: np.ndarray) -> tuple[np.ndarray, np.ndarra
 def _maha_coef(means: np.ndarray, covariances: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """:func:`_coef6` from means (K, 3) and (symmetric) covariances (K, 3, 3)."""
     return _coef6(np.asarray(means, dtype=float).T,
-                  np.asarray(covariances, dtype=float)[:, _IU[0], _IU[1]].T)
+                  np.asarray(covariances, dtype=float)[:, SYM3_IU[0], SYM3_IU[1]].T)
 
 
 def component_logpdf(x: np.ndarray, means: np.ndarray, covariances: np.ndarray,
@@ -121,7 +120,7 @@ def weighted_em(x: np.ndarray, sample_weights: np.ndarray, weights: np.ndarray,
     pi = np.asarray(weights, dtype=float).copy()
     mu = np.asarray(means, dtype=float) - center
     # Covariances as their six unique entries, (K, 6): symmetric by construction.
-    c6 = np.asarray(covariances, dtype=float)[:, _IU[0], _IU[1]]
+    c6 = np.asarray(covariances, dtype=float)[:, SYM3_IU[0], SYM3_IU[1]]
     # (10, N): the E-step's products run over the particles in the fast (contiguous)
     # axis, so the log-sum-exp's reductions over the components are vectorised.
     feats = np.ascontiguousarray(_monomials(xc).T)
@@ -154,7 +153,7 @@ def weighted_em(x: np.ndarray, sample_weights: np.ndarray, weights: np.ndarray,
         c6 = st[:, 0:6] / nk[:, None]
         c6[:, 3:6] *= 0.5
         # Second moments minus mean outer products (centred data keeps this accurate).
-        c6 -= mu[:, _IU[0]] * mu[:, _IU[1]]
+        c6 -= mu[:, SYM3_IU[0]] * mu[:, SYM3_IU[1]]
         c6[:, 0:3] += reg_covar
         pi = nk / nk.sum()
         if min_weight > 0 and np.any(pi < min_weight) and np.any(pi >= min_weight):
@@ -164,6 +163,6 @@ def weighted_em(x: np.ndarray, sample_weights: np.ndarray, weights: np.ndarray,
             break
         prev = ll
     cov = np.empty((len(pi), 3, 3))
-    cov[:, _IU[0], _IU[1]] = c6
-    cov[:, _IU[1], _IU[0]] = c6
+    cov[:, SYM3_IU[0], SYM3_IU[1]] = c6
+    cov[:, SYM3_IU[1], SYM3_IU[0]] = c6
     return pi, mu + center, cov, ll

@@ -17,9 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from blindsearch.belief.linalg3 import det3, sym3_quadform
-
-_SYM3 = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+from blindsearch.belief.linalg3 import SYM3_IU, det3, sym3_quadform
 
 
 def entropy_bounds(weights: np.ndarray, means: np.ndarray, covariances: np.ndarray
@@ -53,9 +51,9 @@ def entropy_bounds(weights: np.ndarray, means: np.ndarray, covariances: np.ndarr
     iu, ju = np.triu_indices(k)
     diff = mu[iu] - mu[ju]
     if d == 3:
-        # the six unique entries of every S_i + S_j, as contiguous (P,) arrays
-        e6 = [np.ascontiguousarray(cov[:, a, b]) for a, b in _SYM3]
-        maha, sdet = sym3_quadform(tuple(e[iu] + e[ju] for e in e6), diff)
+        # the six unique entries of every S_i + S_j, as contiguous (6, P) rows
+        e6 = np.ascontiguousarray(cov[:, SYM3_IU[0], SYM3_IU[1]].T)
+        maha, sdet = sym3_quadform(e6[:, iu] + e6[:, ju], diff)
         slogdet = np.log(sdet)
     else:
         s = cov[iu] + cov[ju]  # (P, D, D)

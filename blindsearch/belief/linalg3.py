@@ -19,9 +19,11 @@ def det3(a: np.ndarray) -> np.ndarray:
             + a[..., 0, 2] * (a[..., 1, 0] * a[..., 2, 1] - a[..., 1, 1] * a[..., 2, 0]))
 
 
-# A symmetric 3x3 matrix as its six unique entries, in the order 00, 11, 22, 01, 02, 12;
-# SYM3_FULL[a, b] is the position of entry (a, b). The adjugate's cofactors are
+# A symmetric 3x3 matrix as its six unique entries, in the order 00, 11, 22, 01, 02, 12:
+# ``m[..., SYM3_IU[0], SYM3_IU[1]]`` takes them from full matrices, and SYM3_FULL[a, b] is
+# the position of entry (a, b) among them. The adjugate's cofactors are
 # c_i = s[A_i] s[B_i] - s[C_i] s[D_i].
+SYM3_IU = (np.array([0, 1, 2, 0, 0, 1]), np.array([0, 1, 2, 1, 2, 2]))
 SYM3_FULL = np.array([[0, 3, 4], [3, 1, 5], [4, 5, 2]])
 _CA, _CB = np.array([1, 0, 0, 4, 3, 3]), np.array([2, 2, 1, 5, 5, 4])
 _CC, _CD = np.array([5, 4, 3, 3, 4, 0]), np.array([5, 4, 3, 2, 1, 5])
@@ -36,11 +38,11 @@ def sym3_cofactors(s6: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return c6, s6[0] * c6[0] + s6[3] * c6[3] + s6[4] * c6[4]
 
 
-def sym3_quadform(s: tuple[np.ndarray, ...], d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def sym3_quadform(s: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``d^T S^-1 d`` and ``det S`` for symmetric 3x3 matrices given by their six unique
-    entries ``s = (s00, s11, s22, s01, s02, s12)``, each (P,), and vectors ``d`` (P, 3).
+    entries ``s`` (6, P) (rows s00, s11, s22, s01, s02, s12), and vectors ``d`` (P, 3).
 
-    The cofactors directly, never the (P, 3, 3) inverse: on contiguous (P,) entries it
+    The cofactors directly, never the (P, 3, 3) inverse: on contiguous rows it
     makes :func:`blindsearch.belief.entropy_bounds` about 2x faster at K = 100 to 200
     components (the thousands of pairs of its lower bound) than an inverse plus an einsum.
     """
