@@ -140,8 +140,9 @@ def _sklearn_reference_u(x: np.ndarray, bandwidth: float, floor: float) -> float
 def test_outliers_do_not_inflate_the_mode_and_u_matches_sklearn():
     """A localised belief (sd 4 mm) plus 0.3 % of its points scattered over the workspace,
     as the uniform re-draws leave them. Folded into the mode, the outliers inflate its
-    covariance tenfold in volume; as their own components they leave it alone and U agrees
-    with the MeanShift + GaussianMixture reference."""
+    covariance tenfold in volume; as their own components (the Gaussian summary's cubes, the
+    flat summary's centres) they leave it alone and U agrees with the MeanShift +
+    GaussianMixture reference."""
     from blindsearch.belief import entropy_bounds
     from blindsearch.belief.gmm import fit_belief_mixture
 
@@ -150,7 +151,7 @@ def test_outliers_do_not_inflate_the_mode_and_u_matches_sklearn():
     stray = rng.uniform([-0.45, -0.55, -0.1], [0.45, 0.55, 0.28], (3, 3))
     x = np.vstack([core, stray])
     w = np.ones(len(x))
-    g = fit_belief_mixture(x, w, 0.03)
+    g = fit_belief_mixture(x, w, 0.03, kernel="gaussian")
     assert g.n_modes == 1 and len(g.weights) == 4
     assert np.isclose(g.weights.sum(), 1.0) and np.isclose(g.weights[0], 0.997)
     want = np.cov(core.T, bias=True) + 0.002 ** 2 * np.eye(3)
@@ -158,29 +159,34 @@ def test_outliers_do_not_inflate_the_mode_and_u_matches_sklearn():
     u = entropy_bounds(g.weights, g.means, g.covariances)[1]
     ref = _sklearn_reference_u(x, 0.03, 0.002)
     assert abs(u - ref) < 0.05
+    flat = fit_belief_mixture(x, w, 0.03, kernel="flat")
+    assert len(flat.weights) == 4 and np.isclose(flat.weights[0], 0.997)
+    assert abs(entropy_bounds(flat.weights, flat.means, flat.covariances)[1] - ref) < 0.05
     # Negative control: folding them into the mode (the earlier behaviour) is far off.
-    folded = fit_belief_gmm(x, w, 0.03, outlier_factor=None)
+    folded = fit_belief_gmm(x, w, 0.03, kernel="gaussian", outlier_factor=None)
     assert entropy_bounds(*folded)[1] - ref > 1.0
     # The tuple interface is the same mixture.
-    np.testing.assert_array_equal(fit_belief_gmm(x, w, 0.03)[1], g.means)
+    np.testing.assert_array_equal(fit_belief_gmm(x, w, 0.03, kernel="gaussian")[1], g.means)
 
 
 def test_one_stretch_of_edge_is_not_split_into_a_chain():
     """A hypothesis spread 20 cm along an edge: modes closer than the flat kernel's
     radius are one mode (as MeanShift suppresses centres within its radius), so U agrees
     with the reference; half-bandwidth merging leaves a chain of overlapping components
-    whose upper bound overstates U."""
+    whose upper bound overstates U. (The Gaussian summary's merge radius; the flat summary
+    suppresses centres within its radius by construction.)"""
     from blindsearch.belief import entropy_bounds
 
     rng = np.random.default_rng(12)
     x = np.column_stack([rng.normal(0.248, 0.002, 1000), rng.uniform(0.0, 0.2, 1000),
                          rng.normal(0.027, 0.002, 1000)])
     w = np.ones(len(x))
-    pi, mu, cov = fit_belief_gmm(x, w, 0.03)
     ref = _sklearn_reference_u(x, 0.03, 0.002)
-    assert len(pi) <= 2
-    assert abs(entropy_bounds(pi, mu, cov)[1] - ref) < 0.05
-    chain = fit_belief_gmm(x, w, 0.03, merge_radius=0.015)
+    for kernel in ("gaussian", "flat"):
+        pi, mu, cov = fit_belief_gmm(x, w, 0.03, kernel=kernel)
+        assert len(pi) <= 2, kernel
+        assert abs(entropy_bounds(pi, mu, cov)[1] - ref) < 0.05, kernel
+    chain = fit_belief_gmm(x, w, 0.03, kernel="gaussian", merge_radius=0.015)
     assert len(chain[0]) >= 4 and entropy_bounds(*chain)[1] - ref > 0.5
 
 
@@ -256,9 +262,9 @@ def test_tracker_passes_its_gmm_settings_to_the_summary():
     with pytest.raises(ValueError, match="kernel"):
         BeliefTracker(scene, 200, 0, gmm={"kernel": "bogus"})
     a = BeliefTracker(scene, 300, 0, init=scene.start_region("above"))
-    b = BeliefTracker(scene, 300, 0, init=scene.start_region("above"), gmm={"kernel": "flat"})
+    b = BeliefTracker(scene, 300, 0, init=scene.start_region("above"), gmm={"kernel": "gaussian"})
     sa, sb = a.step([0.0, 0.0, -0.002], [0, 0, 0, 1]), b.step([0.0, 0.0, -0.002], [0, 0, 0, 1])
     # Same particles (the summary does not touch the filter before a resampling), other
-    # summaries: the flat one caps its centres differently in a belief spread in the air.
+    # summaries: the Gaussian one caps its modes differently in a belief spread in the air.
     np.testing.assert_array_equal(a.particles, b.particles)
     assert np.isfinite(sb.U) and sb.U != sa.U

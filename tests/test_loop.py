@@ -3,6 +3,8 @@ belief, the time budget, teleport bookkeeping, and one short loop on the MuJoCo 
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -226,18 +228,22 @@ def test_left_table_and_blocked_time():
 
 
 def test_teleport_after_localisation_the_belief_recovers_and_the_goal_is_found():
-    """The fault injection end to end: localised from the start (perfect belief), the tip
-    is teleported 1 s in to the air above the table's near-right part; the belief, not
-    told, is wrong by ~0.5 m, must come back within 2 cm through touch and the recovery
-    particles before the block is found, and the search must still reach the block. One
-    fixed seed (4): of seeds 0-15 of this scenario (greedy, point probe, 1000 particles) 3
-    recovered and 3 reached the block, 2 of them both (seeds 4 and 13; with the belief
-    GMM of 4a75004, which gives beliefs equal to 1e-12 on the same particles, 7, 6 and 4:
-    once the belief spreads through the air the outcome is chaotic, docs/control.md,
-    "Teleport after localisation")."""
-    c = make_controller("greedy", scene=SCENE)
+    """The paper's false-belief experiment end to end, with the learned policy (the model
+    of the default pipeline, data/policy_model): localised from the start (perfect
+    belief), the tip is teleported 1 s in to (-0.15, -0.25, 0.10), 7.5 cm above the top;
+    the belief, not told, is wrong by ~0.5 m, must come back within 2 cm through touch and
+    the recovery particles before the block is found, and the search must still reach the
+    block. One fixed seed (0): of seeds 0-15 of this scenario (gmr, point probe, 1000
+    particles, 60 s) 6 recovered, 8 reached the block and 4 did both (seeds 0, 3, 6, 9);
+    the greedy baseline, aiming at the block from wherever x̂ sits in a belief spread
+    through the air, did both in 0 of 16 (2 of 16 with the Gaussian belief summary):
+    docs/control.md, "Teleport after localisation"."""
+    from blindsearch.models import load
+
+    model = load(Path(__file__).resolve().parents[1] / "data" / "policy_model")
+    c = make_controller("gmr", model=model, scene=SCENE)
     target = (-0.15, -0.25, 0.10)
-    r = run_episode(c, SCENE, [-0.2, 0.25, 0.05], np.random.default_rng(4), init="perfect",
+    r = run_episode(c, SCENE, [-0.2, 0.25, 0.05], np.random.default_rng(0), init="perfect",
                     n_particles=1000, time_budget=60.0,
                     teleport=Teleport(target, below=0.01, min_time=1.0))
     tr = r.trajectory

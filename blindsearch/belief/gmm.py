@@ -4,7 +4,35 @@ method.md section 3 and the paper's section V-A: the particle belief is summaris
 Gaussian mixture whose components sit on the modes of the particle density. Two
 summaries, chosen by ``kernel``.
 
-**``kernel="gaussian"`` (the default)**:
+**``kernel="flat"`` (the default)** computes, on the weighted particles, what scikit-learn's
+``MeanShift`` + ``GaussianMixture`` compute on a resampled (unweighted) copy of them (the
+reference of benchmarks/bench_belief_step.py), at 1/200 to 1/1000 of its cost:
+
+* particles expected to have fewer than ``prune`` (0.1) copies in a resampled set of the
+  same size are dropped: there they would almost never appear, here each would become a
+  centre of its own;
+* flat-kernel mean-shift of radius ``sqrt(7) * bandwidth`` (7.9 cm). ``MeanShift`` seeds
+  at every point; we seed at the weighted mean of every occupied cube of side
+  ``cell_size`` radii (2 cm; doubled while there are more than ``max_seeds`` (128) cubes,
+  i.e. while the belief is spread through the air), and at the previous step's modes.
+  Every seed climbs until it moves less than 1e-3 radii (``MeanShift``'s rule; seeds that
+  meet climb on as one); centres closer than the radius are suppressed, densest first
+  (``MeanShift``'s rule). At most ``max_modes`` (40) centres heavier than ``min_weight``
+  are kept, the densest;
+* every centre is a component, light ones included (an isolated particle is a component
+  of its own, as in ``MeanShift``);
+* our weighted EM starts as ``GaussianMixture`` does: means at the centres, weights and
+  covariances from a hard partition (``GaussianMixture``'s are k-means labels; ours each
+  particle's nearest centre), until the mean log-likelihood gains less than ``em_tol``,
+  at most ``n_em_iter`` (20) iterations. Along a stretch of edge the likelihood is nearly
+  flat in where the components sit, so the EM stops close to where it started and the
+  start decides the result: from the last step's components (``em_init="warm"``) the
+  summary disagreed with the reference in 23 % of 30 snapshots on an edge, from the
+  partition in 15 %, while two draws of the reference disagreed in 17 %;
+* the modes are the components heavier than ``min_weight`` (0.1 %).
+
+**``kernel="gaussian"``** (the default until 16 Dec 2026; still available), our own
+summary:
 
 * seeds: ``n_seeds`` particles picked deterministically in proportion to their weight
   (systematic selection with offset 1/2, so no random stream is consumed), plus the
@@ -34,41 +62,16 @@ summaries, chosen by ``kernel``.
   than the filter can resolve; it also bounds U below), and drops components lighter
   than ``min_weight``.
 
-**``kernel="flat"``** computes, on the weighted particles, what scikit-learn's
-``MeanShift`` + ``GaussianMixture`` compute on a resampled (unweighted) copy of them (the
-reference of benchmarks/bench_belief_step.py), at 1/200 to 1/1000 of its cost:
-
-* particles expected to have fewer than ``prune`` (0.1) copies in a resampled set of the
-  same size are dropped: there they would almost never appear, here each would become a
-  centre of its own;
-* flat-kernel mean-shift of radius ``sqrt(7) * bandwidth`` (7.9 cm). ``MeanShift`` seeds
-  at every point; we seed at the weighted mean of every occupied cube of side
-  ``cell_size`` radii (2 cm; doubled while there are more than ``max_seeds`` (128) cubes,
-  i.e. while the belief is spread through the air), and at the previous step's modes.
-  Every seed climbs until it moves less than 1e-3 radii (``MeanShift``'s rule; seeds that
-  meet climb on as one); centres closer than the radius are suppressed, densest first
-  (``MeanShift``'s rule). At most ``max_modes`` (40) centres heavier than ``min_weight``
-  are kept, the densest;
-* every centre is a component, light ones included (an isolated particle is a component
-  of its own, as in ``MeanShift``);
-* our weighted EM starts as ``GaussianMixture`` does: means at the centres, weights and
-  covariances from a hard partition (``GaussianMixture``'s are k-means labels; ours each
-  particle's nearest centre), until the mean log-likelihood gains less than ``em_tol``,
-  at most ``n_em_iter`` (20) iterations. Along a stretch of edge the likelihood is nearly
-  flat in where the components sit, so the EM stops close to where it started and the
-  start decides the result: from the last step's components (``em_init="warm"``) the
-  summary disagreed with the reference in 23 % of 30 snapshots on an edge, from the
-  partition in 15 %, while two draws of the reference disagreed in 17 %;
-* the modes are the components heavier than ``min_weight`` (0.1 %).
-
-Why the Gaussian kernel stays the default (benchmarks/RESULTS.md, sections 1d and 1e;
-docs/belief.md): the flat summary meets the agreement tolerances with the reference
-wherever the reference reproduces itself (22 of 23 snapshots; the Gaussian one 11 of
-29), and since the EM and mean-shift speed-ups of 16 Dec it costs the closed loop what the
-Gaussian summary cost before them (0.91x / 1.01x of 4a75004's time per control period,
-greedy / gmr) with the same recovery from a wrong belief (11 of 24 seeds); but in the
-closed loop's teleport scenario (greedy, the tip moved 49 cm into the air) it recovered in
-0 of 16 seeds, the Gaussian summary in 3.
+Why the flat kernel is the default (benchmarks/RESULTS.md, sections 1d-1f;
+docs/belief.md): it meets the agreement tolerances with the reference wherever the
+reference reproduces itself (22 of 23 snapshots; the Gaussian summary 11 of 29); since the
+EM and mean-shift speed-ups of 16 Dec it costs the closed loop what the Gaussian summary
+cost before them; it recovers from a wrong belief as often (11 of 24 seeds) and localises
+as often (38 of 40 against 39). In the closed loop's air-teleport scenario with the
+*greedy* baseline it recovered in 0 of 16 seeds (the Gaussian summary in 3): greedy,
+aiming at the block from an x̂ that sits anywhere in a belief spread through the air,
+recovers only by chance, with either summary; the paper's experiment is the learned
+policy's, which is what ``tests/test_loop.py`` checks.
 
 The result lists the mode components first, heaviest first, so ``means[0]`` is x̂, then
 the other components, heaviest first (:class:`BeliefGMM` says how many are modes).
@@ -88,6 +91,10 @@ from blindsearch.belief.meanshift import grid_keys, merge_points, weighted_mean_
 DEFAULT_BANDWIDTH = 0.03
 """Mean-shift bandwidth (m): the Gaussian kernel's standard deviation; above the filter's
 resolution, below the table's size. Modes closer than sqrt(7) of it (7.9 cm) are one."""
+
+DEFAULT_KERNEL = "flat"
+"""The belief summary's algorithm: scikit-learn's MeanShift + GaussianMixture on the
+weighted particles (``"flat"``), or our Gaussian-kernel summary (``"gaussian"``)."""
 
 DEFAULT_COVARIANCE_FLOOR = 0.002
 """Smallest standard deviation (m) of a belief component, added in quadrature."""
@@ -152,7 +159,7 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
                        bandwidth: float = DEFAULT_BANDWIDTH, *,
                        init_modes: np.ndarray | None = None,
                        init_covariances: np.ndarray | None = None,
-                       kernel: str = "gaussian", cell_size: float = 0.25,
+                       kernel: str = DEFAULT_KERNEL, cell_size: float = 0.25,
                        max_seeds: int = 128, prune: float = 0.1, em_init: str = "labels",
                        mean_shift_tol: float = 1e-3,
                        n_seeds: int = 32,
