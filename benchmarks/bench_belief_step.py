@@ -24,7 +24,8 @@ resampled with another offset, and with ``GaussianMixture(random_state=1)``, who
 k-means start is random: how reproducible the reference is). BLAS pinned to one
 thread.
 
-    python benchmarks/bench_belief_step.py [--reps 20] [--ref-reps 2] [--gmm '{"kernel": "flat"}']
+    python benchmarks/bench_belief_step.py [--reps 20] [--ref-reps 2]
+    python benchmarks/bench_belief_step.py --gmm '{"kernel": "gaussian"}'   # the other summary
 """
 
 from __future__ import annotations
@@ -97,7 +98,7 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=20, help="repetitions of our step")
     ap.add_argument("--ref-reps", type=int, default=2, help="repetitions of each reference")
     ap.add_argument("--gmm", default="{}",
-                    help='JSON: belief-GMM settings for ours, e.g. \'{"kernel": "flat"}\'')
+                    help='JSON: belief-GMM settings for ours, e.g. \'{"kernel": "gaussian"}\'')
     args = ap.parse_args()
     scene = Scene.default()
     path = _path()

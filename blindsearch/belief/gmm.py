@@ -187,8 +187,9 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
         The covariances of ``init_modes``; used by ``em_init="warm"`` (and the Gaussian
         kernel): the densest mode within ``merge_radius`` of one starts the EM from that
         component's mean and covariance.
-    kernel : {"gaussian", "flat"}
-        The mean-shift kernel and with it the algorithm (module docstring).
+    kernel : {"flat", "gaussian"}
+        The mean-shift kernel and with it the algorithm (module docstring; default
+        ``"flat"``, :data:`DEFAULT_KERNEL`).
     cell_size : float
         Flat kernel: side of the seeding cubes, in radii (default 0.25: 2 cm).
     max_seeds : int
