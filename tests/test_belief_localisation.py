@@ -45,11 +45,11 @@ def test_corner_then_edge_localises(scene, seed):
     """Seeds 0, 1, 2: of seeds 0-39, 38 pass with the default (flat) belief summary (3 and
     10 fail: x̂ jumps to another hypothesis 25-29 cm away after the corner and ends on the
     far edge 3.9 and 2.1 cm along it from the truth), 39 with the Gaussian one (seed 2
-    ended 78 cm off, on the table's underside
-    twin: the corner is felt only briefly, a lagging stretch of edge was the heavier
-    hypothesis there, and a re-drawn hypothesis on the underside's far edge, which every
-    later sensation agrees with, took over). With plain re-draws 38 of 40 passed (16 and
-    20 failed): the outcome is chaotic in the particles."""
+    ended 78 cm off, on the table's underside twin: the corner is felt only briefly, a
+    lagging stretch of edge was the heavier hypothesis there, and a re-drawn hypothesis on
+    the underside's far edge, which every later sensation agrees with, took over). With
+    plain re-draws 38 of 40 passed (16 and 20 failed): the outcome is chaotic in the
+    particles."""
     tr = BeliefTracker(scene, 1000, np.random.default_rng(seed),
                        init=scene.start_region("above"))
     u0 = tr.summary().U
