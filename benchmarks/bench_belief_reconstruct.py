@@ -4,7 +4,7 @@ The issue's target: at most 60 s wall on this 2-core machine. The machine is sha
 other engineers, so the load average before and after is printed, and the CPU time per
 step (which the load affects much less) is reported next to the wall time.
 
-    python benchmarks/bench_belief_reconstruct.py [--workers 2] [--episodes 150]
+    python benchmarks/bench_belief_reconstruct.py [--workers 2] [--episodes 150] [--kernel gaussian]
 """
 
 from __future__ import annotations
@@ -27,6 +27,8 @@ def main() -> None:
     ap.add_argument("--particles", type=int, default=1000)
     ap.add_argument("--fps", type=float, default=20.0)
     ap.add_argument("--keep", type=Path, default=None, help="keep the dataset here")
+    ap.add_argument("--kernel", default=None, choices=["flat", "gaussian"],
+                    help="belief summary (default: the library's)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         ds = args.keep or Path(tmp) / "scripted"
@@ -34,15 +36,17 @@ def main() -> None:
             scripted_dataset(ds, args.episodes, seed=0, fps=args.fps, speed=(0.15, 0.25))
         load0 = os.getloadavg()
         t0 = time.perf_counter()
+        extra = {} if args.kernel is None else {"kernel": args.kernel}
         df = reconstruct_dataset(ds, Path(tmp) / "triples.parquet",
-                                 n_particles=args.particles, seed=0, workers=args.workers)
+                                 n_particles=args.particles, seed=0, workers=args.workers,
+                                 **extra)
         wall = time.perf_counter() - t0
         load1 = os.getloadavg()
         cfg = json.loads((Path(tmp) / "triples.parquet.config.json").read_text())
     st = cfg["stats"]
     print(json.dumps({
         "episodes": st["episodes"], "steps": st["rows"], "triples": st["triples"],
-        "workers": args.workers, "particles": args.particles,
+        "workers": args.workers, "particles": args.particles, "kernel": cfg["params"]["kernel"],
         "wall_s": round(wall, 1), "cpu_s": round(st["cpu_s"], 1),
         "cpu_ms_per_step": round(st["cpu_ms_per_step"], 2),
         "median_err_cm": round(100 * float(df["err"].median()), 2),

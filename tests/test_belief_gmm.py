@@ -117,10 +117,11 @@ def test_belief_gmm_finds_every_hypothesis_and_the_edge_tail():
                             np.full(400, 0.03)])
     x2 = np.vstack([rng.normal(corners[0], 0.003, (600, 3)), tail])
     w2 = np.concatenate([np.full(600, 0.9 / 600), np.full(400, 0.1 / 400)])
-    pi2, mu2, _ = fit_belief_gmm(x2, w2, 0.03, n_seeds=8)
-    near_tail = np.abs(mu2[:, 1] + 0.348) < 0.01
-    assert near_tail.any() and np.isclose(pi2[near_tail].sum(), 0.1, atol=0.02)
-    assert np.allclose(mu2[0], corners[0], atol=0.001)
+    for kernel in ("flat", "gaussian"):  # n_seeds=8: the Gaussian summary's second pass
+        pi2, mu2, _ = fit_belief_gmm(x2, w2, 0.03, n_seeds=8, kernel=kernel)
+        near_tail = np.abs(mu2[:, 1] + 0.348) < 0.01
+        assert near_tail.any() and np.isclose(pi2[near_tail].sum(), 0.1, atol=0.02), kernel
+        assert np.allclose(mu2[0], corners[0], atol=0.001), kernel
 
 
 def _sklearn_reference_u(x: np.ndarray, bandwidth: float, floor: float) -> float:

@@ -6,7 +6,7 @@ summaries, chosen by ``kernel``.
 
 **``kernel="flat"`` (the default)** computes, on the weighted particles, what scikit-learn's
 ``MeanShift`` + ``GaussianMixture`` compute on a resampled (unweighted) copy of them (the
-reference of benchmarks/bench_belief_step.py), at 1/200 to 1/1000 of its cost:
+reference of benchmarks/bench_belief_step.py), at 1/150 to 1/1100 of its cost:
 
 * particles expected to have fewer than ``prune`` (0.1) copies in a resampled set of the
   same size are dropped: there they would almost never appear, here each would become a
@@ -67,7 +67,7 @@ docs/belief.md): it meets the agreement tolerances with the reference wherever t
 reference reproduces itself (22 of 23 snapshots; the Gaussian summary 11 of 29); since the
 EM and mean-shift speed-ups of 16 Dec it costs the closed loop what the Gaussian summary
 cost before them; it recovers from a wrong belief as often (11 of 24 seeds) and localises
-as often (38 of 40 against 39). In the closed loop's air-teleport scenario with the
+nearly as often (38 of 40 against 39). In the closed loop's air-teleport scenario with the
 *greedy* baseline it recovered in 0 of 16 seeds (the Gaussian summary in 3): greedy,
 aiming at the block from an x̂ that sits anywhere in a belief spread through the air,
 recovers only by chance, with either summary; the paper's experiment is the learned

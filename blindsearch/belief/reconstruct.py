@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from blindsearch.belief.gmm import DEFAULT_KERNEL
 from blindsearch.belief.models import HUMAN_MOTION, MotionModel
 from blindsearch.belief.tracker import BeliefTracker
 from blindsearch.errors import BadInput
@@ -73,6 +74,8 @@ class ReconstructionParams:
     still_speed: float = 0.01
     bandwidth: float = 0.03
     covariance_floor: float = 0.002
+    kernel: str = DEFAULT_KERNEL
+    """The belief summary (:func:`blindsearch.belief.fit_belief_mixture`'s ``kernel``)."""
     likelihood_floor: float = 1e-3
     jitter_cap: float = 0.03
     n_moves: int = 2
@@ -151,7 +154,7 @@ def reconstruct_episode(frames: pd.DataFrame, scene: Scene, rng: np.random.Gener
     tracker = BeliefTracker(
         scene, p.n_particles, rng, init=init,
         motion=MotionModel(p.motion_diffusion, p.motion_fraction),
-        bandwidth=p.bandwidth, covariance_floor=p.covariance_floor,
+        bandwidth=p.bandwidth, covariance_floor=p.covariance_floor, gmm={"kernel": p.kernel},
         likelihood_floor=p.likelihood_floor, jitter_cap=p.jitter_cap, n_moves=p.n_moves,
         uniform_fraction=p.uniform_fraction, resample_threshold=p.resample_threshold,
         resampler=p.resampler)
