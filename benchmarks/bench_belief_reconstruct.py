@@ -16,6 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from blindsearch.belief.gmm import DEFAULT_KERNEL, KERNELS
 from blindsearch.belief.reconstruct import reconstruct_dataset
 from blindsearch.belief.scripted import scripted_dataset
 
@@ -27,8 +28,8 @@ def main() -> None:
     ap.add_argument("--particles", type=int, default=1000)
     ap.add_argument("--fps", type=float, default=20.0)
     ap.add_argument("--keep", type=Path, default=None, help="keep the dataset here")
-    ap.add_argument("--kernel", default=None, choices=["flat", "gaussian"],
-                    help="belief summary (default: the library's)")
+    ap.add_argument("--kernel", default=DEFAULT_KERNEL, choices=KERNELS,
+                    help=f"belief summary (default {DEFAULT_KERNEL})")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         ds = args.keep or Path(tmp) / "scripted"
@@ -36,10 +37,9 @@ def main() -> None:
             scripted_dataset(ds, args.episodes, seed=0, fps=args.fps, speed=(0.15, 0.25))
         load0 = os.getloadavg()
         t0 = time.perf_counter()
-        extra = {} if args.kernel is None else {"kernel": args.kernel}
         df = reconstruct_dataset(ds, Path(tmp) / "triples.parquet",
                                  n_particles=args.particles, seed=0, workers=args.workers,
-                                 **extra)
+                                 kernel=args.kernel)
         wall = time.perf_counter() - t0
         load1 = os.getloadavg()
         cfg = json.loads((Path(tmp) / "triples.parquet.config.json").read_text())

@@ -92,6 +92,9 @@ DEFAULT_BANDWIDTH = 0.03
 """Mean-shift bandwidth (m): the Gaussian kernel's standard deviation; above the filter's
 resolution, below the table's size. Modes closer than sqrt(7) of it (7.9 cm) are one."""
 
+KERNELS = ("flat", "gaussian")
+"""The belief summaries :func:`fit_belief_mixture` knows."""
+
 DEFAULT_KERNEL = "flat"
 """The belief summary's algorithm: scikit-learn's MeanShift + GaussianMixture on the
 weighted particles (``"flat"``), or our Gaussian-kernel summary (``"gaussian"``)."""
@@ -238,7 +241,7 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
     w = np.asarray(weights, dtype=float)
     if x.ndim != 2 or x.shape[1] != 3 or len(w) != len(x):
         raise ValueError("particles must be (N, 3) and weights (N,)")
-    if kernel not in ("flat", "gaussian"):
+    if kernel not in KERNELS:
         raise ValueError(f"kernel must be 'flat' or 'gaussian', not {kernel!r}")
     if em_init not in ("labels", "warm", "cold"):
         raise ValueError(f"em_init must be 'labels', 'warm' or 'cold', not {em_init!r}")
