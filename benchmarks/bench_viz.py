@@ -27,7 +27,7 @@ os.environ.setdefault("RERUN_ANALYTICS", "0")
 
 def make_rollout(root: Path, steps: int, n_particles: int, k: int, rng: np.random.Generator
                  ) -> tuple[Path, object]:
-    """A rollout directory like the control loop writes (contract 5), and a K-component model."""
+    """A rollout directory like ``blindsearch rollout`` writes, and a K-component model."""
     from blindsearch.control.wam import WamArm
     from blindsearch.models.mixture import GaussianMixture
     from blindsearch.models.model import PolicyModel

@@ -100,20 +100,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _synthesise(scene: Any, settings: DemoSettings, seed: int, workers: int | None,
                 out: Path) -> Path:
     """Synthetic demonstrations -> ``out`` (a dataset directory)."""
-    import blindsearch.synth as synth
+    from blindsearch.synth import synthesize
 
-    if hasattr(synth, "synthesize"):
-        synth.synthesize(out, scene=scene, subjects=settings.subjects, trials=settings.trials,
-                         seed=seed, workers=workers)
-        return out
-    from blindsearch.ingest.dataset import EpisodeRecord, write_dataset
-    from blindsearch.synth.protocol import ProtocolParams, simulate
-
-    params = ProtocolParams(subjects=settings.subjects, trials=settings.trials)
-    episodes = simulate(scene, params, seed=seed, workers=workers)
-    write_dataset(out, [EpisodeRecord(f, m) for f, m in episodes], fps=params.fps,
-                  scene=scene, extra_info={"source": "blindsearch demo (synth)",
-                                           "seed": seed})
+    synthesize(out, scene=scene, subjects=settings.subjects, trials=settings.trials, seed=seed,
+               workers=workers)
     return out
 
 
@@ -132,7 +122,7 @@ def run_demo(out: str | Path, *, reference_model: str | Path | None = None, seed
     import pandas as pd
 
     from blindsearch.belief.reconstruct import reconstruct_dataset
-    from blindsearch.control.loop import default_arm
+    from blindsearch.control.arm import default_arm
     from blindsearch.control.rollout import aggregate, run_rollouts
     from blindsearch.models import fit_policy, import_chambrier, save
     from blindsearch.outputs import atomic_directory, write_config
@@ -231,8 +221,7 @@ def run_demo(out: str | Path, *, reference_model: str | Path | None = None, seed
                            "controllers": [j[0] for j in jobs], "stage_seconds": times,
                            "recordings": rrds,
                            "policy_components": model.n_components,
-                           "fit_report": report.to_dict() if hasattr(report, "to_dict")
-                           else None})
+                           "fit_report": report.to_dict()})
     return table
 
 

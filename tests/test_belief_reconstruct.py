@@ -1,4 +1,5 @@
-"""Reconstruction of demonstrations into training triples (contract 2) and the CLI."""
+"""Reconstruction of demonstrations into training triples (``blindsearch belief``), and the
+CLI."""
 
 from __future__ import annotations
 

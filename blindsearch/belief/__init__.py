@@ -1,7 +1,7 @@
 """Belief reconstruction: regularised particle filter over the hand position, touch
 likelihood, belief GMM (weighted mean-shift + EM), entropy bounds, training triples.
 
-Public interface (contract 1 of the team):
+Public interface:
 
 * :class:`ParticleFilter` (``predict``, ``update``, ``particles``, ``weights``, ``ess``);
 * :class:`BeliefTracker` and :class:`BeliefSummary`;

@@ -1,4 +1,4 @@
-"""Belief reconstruction of recorded demonstrations -> training triples (contract 2).
+"""Belief reconstruction of recorded demonstrations -> training triples.
 
 For each demonstration, a :class:`~blindsearch.belief.tracker.BeliefTracker` runs over
 the recorded positions: the motion is the tracked displacement between consecutive valid

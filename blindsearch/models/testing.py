@@ -8,7 +8,8 @@ Two generators:
 * :func:`clustered_triples` -- each segment drawn from a known, well-separated mixture
   (``k_per_segment`` clusters in belief position and U), so BIC has a right answer.
 
-Both return a pandas DataFrame with every column of the triples file (contract 2).
+Both return a pandas DataFrame with every column of the triples file
+(:mod:`blindsearch.belief.reconstruct`).
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """The demonstrator's own belief: a small particle filter and a cheap summary of it.
 
 A blind person knows where they might be, not where they are. The synthetic demonstrator
-keeps that knowledge as the team's particle filter (:class:`blindsearch.belief.ParticleFilter`,
-contract 1) with *its own* parameters (particle count, motion noise, prior volume), which
+keeps that knowledge as the project's particle filter (:class:`blindsearch.belief.ParticleFilter`)
+with *its own* parameters (particle count, motion noise, prior volume), which
 the later reconstruction does not know, and acts on a summary of it.
 
 Why not :class:`blindsearch.belief.BeliefTracker`'s full summary (mean-shift + EM belief
@@ -270,10 +270,11 @@ class OwnBelief:
     def _goal_not_felt(self) -> None:
         """Weigh by "the goal block is not felt": positions touching it lose their weight.
 
-        The touch model (contract 1) does not model the goal; a searcher who does not feel
-        the block knows it is not touching it. Applied only when that mass is noticeable
-        (near the goal), as an importance resampling (systematic) with likelihood
-        ``goal_miss_likelihood`` at touching positions and 1 elsewhere.
+        The touch model (:class:`blindsearch.belief.TouchModel`) does not model the goal;
+        a searcher who does not feel the block knows it is not touching it. Applied only
+        when that mass is noticeable (near the goal), as an importance resampling
+        (systematic) with likelihood ``goal_miss_likelihood`` at touching positions and 1
+        elsewhere.
         """
         pf = self._pf
         x, w = pf.particles, pf.weights

@@ -35,11 +35,8 @@ class ArmKinematics:
 
         from blindsearch.control import wam
 
-        if hasattr(wam, "build_mjcf"):
-            self.model = mujoco.MjModel.from_xml_string(
-                wam.build_mjcf(self.scene, probe_length=self.probe_length))
-        else:  # only the documented class (contract 7)
-            self.model = wam.WamArm(self.scene, probe_length=self.probe_length).model
+        self.model = mujoco.MjModel.from_xml_string(
+            wam.build_mjcf(self.scene, probe_length=self.probe_length))
         self.data = mujoco.MjData(self.model)
         m = self.model
         # Bodies that move with the arm or hold its base: every body but the world.

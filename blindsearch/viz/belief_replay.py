@@ -1,9 +1,9 @@
 """Re-run the belief reconstruction of one episode to get what the triples file leaves out.
 
-The triples file (contract 2) holds per-step summaries only (x̂, U, ESS, ...). The dataset
-view also wants the particles and the belief GMM of every step, which would make the file
-a thousand times larger; instead the filter is re-run for the one episode shown, exactly
-as ``blindsearch belief`` ran it (``blindsearch.belief.reconstruct``):
+The triples file (:mod:`blindsearch.belief.reconstruct`) holds per-step summaries only (x̂,
+U, ESS, ...). The dataset view also wants the particles and the belief GMM of every step,
+which would make the file a thousand times larger; instead the filter is re-run for the
+one episode shown, exactly as ``blindsearch belief`` ran it (``blindsearch.belief.reconstruct``):
 
 * the settings are the ``params`` recorded in ``TRIPLES.parquet.config.json``;
 * the random stream is the episode's own, ``SeedSequence(seed).spawn(n)[episode]``

@@ -20,9 +20,9 @@ Entity paths (all time-varying ones on the ``frame`` and ``time`` timelines):
 ``log/strategy``, ``log/belief`` strategy changes (synthetic data); filter re-initialisations
 ==============================  ==========================================================
 
-The per-step summaries come from the triples file (contract 2). Particles and belief
-mixtures are not stored there; they come from re-running the belief tracker on the
-episode (:func:`blindsearch.viz.belief_replay.replay_episode`), when asked for.
+The per-step summaries come from the triples file (:mod:`blindsearch.belief.reconstruct`).
+Particles and belief mixtures are not stored there; they come from re-running the belief
+tracker on the episode (:func:`blindsearch.viz.belief_replay.replay_episode`), when asked for.
 """
 
 from __future__ import annotations
@@ -91,7 +91,7 @@ class EpisodeData:
 
 
 def read_triples_episode(triples: str | Path, episode: int) -> pd.DataFrame:
-    """Rows of ``episode`` from a triples Parquet file (contract 2), ordered by frame."""
+    """Rows of ``episode`` from a triples file (``blindsearch belief``), ordered by frame."""
     import pyarrow as pa
 
     path = Path(triples)
@@ -132,7 +132,7 @@ def load_episode(dataset: str | Path, episode: int = 0, triples: str | Path | No
     episode : int
         Episode index.
     triples : path, optional
-        The triples file of this dataset (contract 2): adds the belief overlay.
+        The triples file of this dataset (``blindsearch belief``): adds the belief overlay.
     particles : bool
         With ``triples``: also re-run the belief tracker on the episode with the seed and
         parameters recorded beside the triples, for the particles and belief GMMs per step.

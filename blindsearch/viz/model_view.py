@@ -88,24 +88,14 @@ def conditional_modes(gmm: Any, queries: np.ndarray, u_levels: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray]:
     """Conditional weights (L, Q, K) and unit mode directions (L, Q, K, 3) of ``gmm``.
 
-    ``gmm`` is the 7-D policy mixture (contract 3); each query is conditioned on
-    ``(x̂, U)`` through the mixture's public ``condition(in_dims, x)``.
+    ``gmm`` is the 7-D policy mixture (:class:`blindsearch.models.GaussianMixture`); every
+    query is conditioned on ``(x̂, U)`` at once through its cached conditioner (one GEMM).
     """
     L, Q = len(u_levels), len(queries)
     K = gmm.n_components
     X = np.concatenate([np.column_stack([queries, np.full(Q, u)]) for u in u_levels])
-    if hasattr(gmm, "conditioner"):
-        # The batched form of the same conditioning (one GEMM instead of L Q calls).
-        w, m = gmm.conditioner(INPUT_DIMS).evaluate(X)
-        return w.reshape(L, Q, K), _unit(m.reshape(L, Q, K, 3))
-    W = np.empty((L, Q, K))
-    M = np.empty((L, Q, K, 3))
-    for i, u in enumerate(u_levels):
-        for q, x in enumerate(queries):
-            c = gmm.condition(INPUT_DIMS, np.append(x, u))
-            W[i, q] = c.weights
-            M[i, q] = c.means
-    return W, _unit(M)
+    w, m = gmm.conditioner(INPUT_DIMS).evaluate(X)
+    return w.reshape(L, Q, K), _unit(m.reshape(L, Q, K, 3))
 
 
 def model_data(model: Any, scene: Scene, u_levels: tuple[float, ...] = U_LEVELS,

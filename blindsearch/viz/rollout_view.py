@@ -1,4 +1,4 @@
-"""The rollout view: a closed-loop run of the arm (contract 5), the paper's Figures 8 and 9.
+"""The rollout view: a closed-loop run of the arm, the paper's Figures 8 and 9.
 
 Reads a rollout directory (``DIR/run_000/trajectory.parquet``, ``summary.json``,
 optionally ``particles.npz``; ``DIR/config.json``) or one run directory. Entity paths (all
@@ -416,7 +416,7 @@ def record_rollout(rollout_dir: str | Path, out: str | Path, *, run: int = 0,
     Parameters
     ----------
     rollout_dir : path
-        A rollout directory (contract 5) or one of its run directories.
+        A rollout directory (:mod:`blindsearch.control.rollout`) or one of its run directories.
     run : int
         Which run is animated (all runs' paths are drawn as a static overview).
     model : PolicyModel or path, optional
