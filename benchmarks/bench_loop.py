@@ -10,7 +10,8 @@ controller, a few runs from each start region; reported:
   hold the core; the CPU time is what one dedicated core would take, so the verdict is
   read on it, and the load average is printed beside it);
 * per control period, the CPU time of physics (``arm.command``: impedance controller +
-  MuJoCo), controller (``advance`` + ``velocity``: policy query + speed law), filter
+  MuJoCo), controller (``advance`` + ``velocity``: reflex proposals, policy query, speed
+  law; the reflexes' detectors, ``observe``, count with the loop's own bookkeeping), filter
   (``ParticleFilter.predict`` + ``update``, with resampling and moves) and belief GMM
   (mean-shift + EM + entropy: the rest of ``BeliefTracker.step``), each measured by
   wrapping that call here; the rest is the loop's own bookkeeping.
@@ -44,8 +45,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from blindsearch.belief import ROBOT_MOTION, BeliefTracker
-from blindsearch.control import make_controller, run_episode
-from blindsearch.control.loop import make_arm
+from blindsearch.control import make_arm, make_controller, run_episode
 from blindsearch.control.rollout import load_policy
 from blindsearch.scene import Scene
 
@@ -86,8 +86,7 @@ def one_run(controller, scene, region, seed, n, belief_every, seconds, arm, gmm=
     tracker.filter.update = filt.wrap(tracker.filter.update)
     tracker.step = belief.wrap(tracker.step)
     controller.velocity = ctrl.wrap(controller.velocity)
-    if hasattr(controller, "advance"):
-        controller.advance = ctrl.wrap(controller.advance)
+    controller.advance = ctrl.wrap(controller.advance)
     arm_obj = make_arm(arm, scene, CONTROL_RATE)  # the WAM draws no random numbers
     arm_obj.command = phys.wrap(arm_obj.command)
     t0, c0 = time.perf_counter(), time.process_time()

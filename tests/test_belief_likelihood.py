@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy.spatial.distance import jensenshannon
 
 from blindsearch.belief import HUMAN_MOTION, MotionModel, TouchModel
@@ -18,6 +19,22 @@ def test_jsd_bits_matches_scipy():
     ref = jensenshannon(np.broadcast_to(p, q.shape), q, base=2, axis=1) ** 2
     assert np.allclose(jsd_bits(p, q), ref, atol=1e-12)
     assert np.allclose(jsd_bits(np.eye(4)[0], np.eye(4)), [0, 1, 1, 1])
+
+
+def test_touch_likelihood_broadcasts_pairs_and_floors():
+    """The one touch likelihood (the filter's and the planner's): ``1 - JSD`` per pair of
+    rows, broadcast (hypotheses x particles), floored; one-hot opposites sit on the floor."""
+    from blindsearch.belief.models import touch_likelihood
+
+    rng = np.random.default_rng(3)
+    p = rng.dirichlet(np.ones(4), size=5)
+    q = rng.dirichlet(np.ones(4), size=7)
+    out = touch_likelihood(p[:, None, :], q[None, :, :], 0.0)
+    ref = np.array([[1.0 - jensenshannon(a, b, base=2) ** 2 for b in q] for a in p])
+    assert out.shape == (5, 7)
+    np.testing.assert_allclose(out, ref, atol=1e-10)
+    onehot = np.eye(4)
+    assert touch_likelihood(onehot[0], onehot[1], 1e-3) == pytest.approx(1e-3)
 
 
 def test_likelihood_floor_and_feasibility():

@@ -1,15 +1,16 @@
 """The closed loop: the point probe's physics, run_episode's contract, greedy with a perfect
-belief, the time budget, teleport bookkeeping, and one short loop on the MuJoCo WAM."""
+belief, the time budget, teleport bookkeeping, the episode metrics, and one short loop on
+the MuJoCo WAM. (The learned policy's closed-loop behaviour, teleport included, is pinned
+bit for bit in test_loop_characterisation.py.)"""
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from blindsearch.control import PointProbe, Teleport, make_controller, run_episode
-from blindsearch.control.loop import TRAJECTORY_COLUMNS, classify_place
+from blindsearch.control.metrics import classify_place
+from blindsearch.control.recorder import TRAJECTORY_COLUMNS
 from blindsearch.scene import AIR, SURFACE, Scene
 
 SCENE = Scene.default()
@@ -166,7 +167,7 @@ def test_short_loop_on_the_wam():
 
 
 def test_failure_reasons():
-    from blindsearch.control.loop import failure_reason
+    from blindsearch.control.metrics import failure_reason
 
     base = {"reached": False, "lost": False, "stuck": False}
     assert failure_reason({**base, "reached": True}) is None
@@ -193,7 +194,7 @@ def _traj(points, err, speed=0.05, force=0.0, air=None):
 
 
 def test_lost_place_is_the_final_loss_not_an_early_transient():
-    from blindsearch.control.loop import _lost_place
+    from blindsearch.control.metrics import _lost_place
 
     on_top = [0.0, 0.0, TOP + 0.005]
     beyond = [SCENE.table.hi[0] + 0.05, 0.0, TOP]  # beside the far side
@@ -208,7 +209,7 @@ def test_lost_place_is_the_final_loss_not_an_early_transient():
 
 
 def test_left_table_and_blocked_time():
-    from blindsearch.control.loop import _blocked_time, _left_table
+    from blindsearch.control.metrics import _blocked_time, _left_table
 
     hx = SCENE.table.hi[0]
     # along the top to the far edge, then beyond it (off the table), then held in place
@@ -225,32 +226,3 @@ def test_left_table_and_blocked_time():
     assert _blocked_time(_traj(pts, np.zeros(30), force=3.0, air=air), 100.0) == 0.0
     # starting in the air beside the table is not leaving it
     assert _left_table(SCENE, _traj(pts[20:], np.zeros(10), air=np.ones(10))) is None
-
-
-def test_teleport_after_localisation_the_belief_recovers_and_the_goal_is_found():
-    """The paper's false-belief experiment end to end, with the learned policy (the model
-    of the default pipeline, data/policy_model): localised from the start (perfect
-    belief), the tip is teleported 1 s in to (-0.15, -0.25, 0.10), 7.5 cm above the top;
-    the belief, not told, is wrong by ~0.5 m, must come back within 2 cm through touch and
-    the recovery particles before the block is found, and the search must still reach the
-    block. One fixed seed (0): of seeds 0-15 of this scenario (gmr, point probe, 1000
-    particles, 60 s) 6 recovered, 8 reached the block and 4 did both (seeds 0, 3, 6, 9);
-    the greedy baseline, aiming at the block from wherever x̂ sits in a belief spread
-    through the air, did both in 0 of 16 (2 of 16 with the Gaussian belief summary):
-    docs/control.md, "Teleport after localisation"."""
-    from blindsearch.models import load
-
-    model = load(Path(__file__).resolve().parents[1] / "data" / "policy_model")
-    c = make_controller("gmr", model=model, scene=SCENE)
-    target = (-0.15, -0.25, 0.10)
-    r = run_episode(c, SCENE, [-0.2, 0.25, 0.05], np.random.default_rng(0), init="perfect",
-                    n_particles=1000, time_budget=60.0,
-                    teleport=Teleport(target, below=0.01, min_time=1.0))
-    tr = r.trajectory
-    k = int(np.flatnonzero(tr["teleported"])[0])
-    assert r.summary["error_before_teleport"] < 0.01
-    assert tr["err"].iloc[k + 1] > 0.3  # the belief did not follow the jump
-    assert r.summary["recovered"]
-    back = k + 1 + int(np.flatnonzero(tr["err"].to_numpy()[k + 1:] < 0.02)[0])
-    assert tr["t"].iloc[k] < tr["t"].iloc[back] < r.duration - 1.0  # well before the end
-    assert r.reached and tr["goal_touched"].iloc[-1]

@@ -147,10 +147,10 @@ def test_sliding_off_an_edge_feels_edge_then_side_then_air_below(arm, scene):
 
 
 def test_the_contact_force_tells_a_side_face_from_the_top(arm, scene):
-    """The force vector the loop's wall guard reads (GMRController.notify_wall): sliding on
+    """The force vector the lift reflex's wall trigger reads (reflexes.against_wall): sliding on
     the top it is the normal plus friction (within 17 degrees of vertical); resting against
     a side face below the rim, horizontal and pointing out of the table."""
-    from blindsearch.control.loop import against_wall
+    from blindsearch.control.reflexes import against_wall
 
     t = scene.table
     top, y_edge = scene.table_top, t.hi[1]

@@ -55,6 +55,13 @@ def jsd_bits(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     return np.clip(out, 0.0, 1.0)
 
 
+def touch_likelihood(real: np.ndarray, virtual: np.ndarray, floor: float) -> np.ndarray:
+    """``max(1 - JSD_2(real || virtual), floor)``: the touch likelihood of a real sensation
+    where the virtual one would be felt; broadcasts along the leading axes (the last axis
+    is the 4 features)."""
+    return np.maximum(1.0 - jsd_bits(real, virtual), floor)
+
+
 @dataclass(frozen=True)
 class TouchModel:
     """Touch likelihood ``p(z | x) = max(1 - JSD_2(M_r || M_v(x)), floor)``, 0 where infeasible.
@@ -81,11 +88,15 @@ class TouchModel:
         """(N,) log-likelihoods; ``-inf`` at infeasible points."""
         pts = np.atleast_2d(points)
         mr = np.asarray(sensation, dtype=float).reshape(4)
-        mv = self.scene.sensation(pts)
-        lik = np.maximum(1.0 - jsd_bits(mr, mv), self.floor)
-        ll = np.log(lik)
+        ll = np.log(touch_likelihood(mr, self.scene.sensation(pts), self.floor))
         ll[~self.scene.feasible(pts)] = -np.inf
         return ll
+
+    def loglik_between(self, real: np.ndarray, virtual: np.ndarray) -> np.ndarray:
+        """Log-likelihoods of ``real`` sensations where ``virtual`` ones would be felt
+        (both (..., 4), broadcast), without the feasibility test: what a planner needs to
+        weigh hypotheses against each other."""
+        return np.log(touch_likelihood(real, virtual, self.floor))
 
     @property
     def log_floor(self) -> float:

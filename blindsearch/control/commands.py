@@ -27,6 +27,74 @@ def _u_floor(text: str) -> float | str | None:
     return unit_or_keyword(text, ("auto", "none"))
 
 
+def add_reflex_arguments(p: argparse.ArgumentParser) -> None:
+    """The safety reflexes' options (blindsearch.control.reflexes), for any controller."""
+    g = p.add_argument_group(
+        "safety reflexes", "one layer around any controller; the first active reflex in "
+        "priority order acts, else the controller (blindsearch.control.reflexes)")
+    g.add_argument("--reflexes", default="default", metavar="LIST",
+                   help="reflexes in priority order, from lift,blocked,descend,return; "
+                        "'all', 'none', or 'default' (all for gmr, gmr-plain and hybrid, "
+                        "none for greedy and infogain, as in the paper)")
+    g.add_argument("--lift-after", type=float, default=None, metavar="S",
+                   help="lift: after S seconds pushed sideways against a solid without "
+                        "moving, lift straight up (default 1; 0: not on this trigger)")
+    g.add_argument("--wall-after", type=float, default=None, metavar="S",
+                   help="lift: after S seconds against a side face of the table (below "
+                        "its rim), lift up and over it (default 0.5; 0: not on this trigger)")
+    g.add_argument("--lift-hold", type=float, default=None, metavar="S",
+                   help="lift: how long a lift lasts (default 1 s)")
+    g.add_argument("--blocked-after", type=float, default=None, metavar="S",
+                   help="blocked: after S seconds held back without contact (the arm's "
+                        "reach), head for the goal (default 1; 0: no blocked reflex)")
+    g.add_argument("--blocked-hold", type=float, default=None, metavar="S",
+                   help="blocked: how long it heads for the goal (default 10 s)")
+    g.add_argument("--fallback-at-centre", action="store_true",
+                   help="blocked: head for the block's centre (default: its footprint on "
+                        "the table's top, so the tip slides on the top and keeps feeling it)")
+    g.add_argument("--air-after", type=float, default=None, metavar="S",
+                   help="descend: after S seconds without touching anything while x̂ is "
+                        "over the table, go straight down until touching (default 5; 0: no "
+                        "descend reflex)")
+    g.add_argument("--no-return", action="store_true",
+                   help="no return reflex (heading for the goal when x̂ is beside the "
+                        "table and below its top)")
+
+
+def reflexes_from_args(args: argparse.Namespace, controller: str) -> list[dict]:
+    """The reflex spec (``make_controller(reflexes=...)``) the options ask for: names in
+    priority order, each with the settings given on the command line (the others keep
+    the reflex's defaults); a 0 that switches a reflex off drops it."""
+    from blindsearch.control.reflexes import DEFAULT_REFLEXES, REFLEXES, default_reflexes
+
+    text = args.reflexes.strip()
+    if text == "default":
+        names = list(default_reflexes(controller))
+    elif text == "all":
+        names = list(DEFAULT_REFLEXES)
+    elif text == "none":
+        names = []
+    else:
+        names = [n.strip() for n in text.split(",") if n.strip()]
+        unknown = [n for n in names if n not in REFLEXES]
+        if unknown:
+            raise BadInput(f"unknown reflex {unknown[0]!r} in --reflexes (known: "
+                           f"{', '.join(REFLEXES)}; or all, none, default)")
+    settings = {
+        "lift": {"pressed_after": args.lift_after, "wall_after": args.wall_after,
+                 "hold": args.lift_hold},
+        "blocked": {"after": args.blocked_after, "hold": args.blocked_hold,
+                    "on_top": False if args.fallback_at_centre else None},
+        "descend": {"after": args.air_after},
+        "return": {},
+    }
+    off = {"lift": args.lift_after == 0 and args.wall_after == 0,
+           "blocked": args.blocked_after == 0, "descend": args.air_after == 0,
+           "return": args.no_return}
+    return [{"name": n, **{k: v for k, v in settings[n].items() if v is not None}}
+            for n in names if not off[n]]
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``rollout`` to the ``blindsearch`` command line."""
     p = subparsers.add_parser(
@@ -73,37 +141,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--beta-max", type=float, default=0.05, help="max speed (m/s, 0.05)")
     p.add_argument("--temperature", type=float, default=1.0,
                    help="direction-consistency temperature of gmr/hybrid (default 1)")
-    p.add_argument("--blocked-after", type=float, default=1.0, metavar="S",
-                   help="gmr/hybrid: after S seconds held back without contact (the arm's "
-                        "reach), go straight for the goal for --blocked-hold seconds "
-                        "(default 1; 0: never)")
-    p.add_argument("--blocked-hold", type=float, default=10.0, metavar="S",
-                   help="gmr/hybrid: how long that fallback lasts (default 10 s)")
-    p.add_argument("--lift-after", type=float, default=1.0, metavar="S",
-                   help="gmr/hybrid: after S seconds pushed sideways against a solid "
-                        "without moving, lift straight up for 1 s (default 1; 0: never)")
-    p.add_argument("--wall-after", type=float, default=0.5, metavar="S",
-                   help="gmr/hybrid: after S seconds against a side face of the table "
-                        "(below its rim), lift up and over it for 1 s (default 0.5; 0: never)")
-    p.add_argument("--air-after", type=float, default=5.0, metavar="S",
-                   help="gmr/hybrid: after S seconds without touching anything while x̂ is "
-                        "over the table, go straight down until touching (default 5; 0: never)")
-    p.add_argument("--fallback-at-centre", action="store_true",
-                   help="gmr/hybrid: the blocked fallback heads for the block's centre "
-                        "(default: its footprint on the table's top, so the tip slides on "
-                        "the top and keeps feeling it)")
-    p.add_argument("--no-return", action="store_true",
-                   help="gmr/hybrid: do not head for the goal when x̂ is beside the table "
-                        "and below its top (default: do)")
+    add_reflex_arguments(p)
     p.add_argument("--u-floor", type=_u_floor, default="auto", metavar="U",
-                   help="gmr/hybrid: condition the policy on max(rescaled U, U): a robot "
+                   help="gmr/gmr-plain/hybrid: condition the policy on max(rescaled U, U): a robot "
                         "localises more tightly than the demonstrators, and below their "
                         "data the conditional is decided by the tails of broad components "
                         "(default auto: the model's u_floor, the 10 %% quantile of its "
                         "training U; none: no floor)")
     p.add_argument("--frame-offset", type=_vec3, default=(0.0, 0.0, 0.0), metavar="DX,DY,DZ",
-                   help="gmr/hybrid: added to x̂ before the model is conditioned (m; the "
-                        "model's frame relative to the fingertip's; default 0,0,0)")
+                   help="gmr/gmr-plain/hybrid: added to x̂ before the model is conditioned "
+                        "(m; the model's frame relative to the fingertip's; default 0,0,0)")
     p.add_argument("--hybrid-threshold", type=float, default=0.062,
                    help="hybrid: switch to greedy below this rescaled U (default 0.062)")
     p.add_argument("--record-particles", type=int, default=0, metavar="N",
@@ -114,7 +161,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def cmd_rollout(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from blindsearch.control.loop import default_arm
+    from blindsearch.control.arm import default_arm
     from blindsearch.control.rollout import aggregate, run_rollouts
     from blindsearch.scene import Scene
 
@@ -130,17 +177,11 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     if args.start is not None and not bool(scene.feasible(np.asarray(args.start))[0]):
         raise BadInput(f"start {args.start} is outside the workspace or inside a solid")
     arm = args.arm or default_arm()
-    params: dict = {"kp": args.kp, "beta_min": args.beta_min, "beta_max": args.beta_max}
+    params: dict = {"kp": args.kp, "beta_min": args.beta_min, "beta_max": args.beta_max,
+                    "reflexes": reflexes_from_args(args, args.controller)}
     if args.controller in ("gmr", "gmr-plain", "hybrid"):
-        if args.blocked_after < 0 or args.blocked_hold < 0:
-            raise BadInput("--blocked-after and --blocked-hold must be >= 0")
-        if args.lift_after < 0 or args.wall_after < 0 or args.air_after < 0:
-            raise BadInput("--lift-after, --wall-after and --air-after must be >= 0")
-        params.update(temperature=args.temperature, blocked_after=args.blocked_after,
-                      blocked_hold=args.blocked_hold, frame_offset=list(args.frame_offset),
-                      lift_after=args.lift_after, wall_after=args.wall_after,
-                      air_after=args.air_after, fallback_on_top=not args.fallback_at_centre,
-                      return_below=None if args.no_return else 0.01, u_floor=args.u_floor)
+        params.update(temperature=args.temperature, frame_offset=list(args.frame_offset),
+                      u_floor=args.u_floor)
     if args.controller == "hybrid":
         params["threshold"] = args.hybrid_threshold
     teleport = None

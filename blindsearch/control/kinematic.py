@@ -1,8 +1,8 @@
 """A massless point probe that slides on the table: the arm's stand-in for fast tests.
 
-:class:`PointProbe` has the interface of :class:`blindsearch.control.wam.WamArm`
-(``reset``, ``tip_position``, ``tip_velocity``, ``command -> StepInfo``, ``teleport``,
-``time``, ``q``) but no dynamics: each control period it moves the fingertip towards a
+:class:`PointProbe` is an :class:`blindsearch.control.arm.Arm`, like the MuJoCo WAM
+(``reset``, ``command -> StepInfo``, ``teleport``, and ``tip_position``, ``tip_velocity``,
+``time``, ``q``), but without dynamics: each control period it moves the fingertip towards a
 reference integrated from the commanded velocity, and the solids of the scene (table,
 goal block) stop it. Motion into a solid is cut where it enters and the remainder slides
 along the face it hit, so pushing down-and-sideways on the table slides along the top,
@@ -26,43 +26,10 @@ Modelling choices (named parameters):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
+from blindsearch.control.arm import StepInfo
 from blindsearch.scene import Scene
-
-
-@dataclass(frozen=True)
-class StepInfo:
-    """What one control period of an arm reports (contract 7).
-
-    Attributes
-    ----------
-    sensation : ndarray (4,)
-        Touch multinomial over (corner, edge, surface, air).
-    goal_touched : bool
-        The fingertip touches the goal block.
-    contact_force : float
-        Magnitude of the contact force (N).
-    odometry : ndarray (3,)
-        Displacement of the tip measured over the period (m), table frame.
-    q : ndarray (7,)
-        Joint angles (rad); NaN for a probe without joints.
-    tip : ndarray (3,)
-        True fingertip position at the end of the period (m).
-    contact_force_vector : ndarray (3,)
-        The contact force on the probe (N): the leash's pull, reversed.
-    """
-
-    sensation: np.ndarray
-    goal_touched: bool
-    contact_force: float
-    odometry: np.ndarray
-    q: np.ndarray
-    tip: np.ndarray
-    contact_force_vector: np.ndarray = field(default_factory=lambda: np.zeros(3))
-
 
 _EPS = 1e-12
 
@@ -84,68 +51,81 @@ def _push_out(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 
 def sweep(p: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-          max_slides: int = 4) -> tuple[np.ndarray, list[int]]:
-    """Move a point from ``p`` by ``d`` through axis-aligned boxes it may not enter.
+          max_slides: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """Move points from ``p`` by ``d`` through axis-aligned boxes they may not enter.
 
-    Slab method on the segment ``p + t d``; at the first entry the motion stops on the
+    Slab method on each segment ``p + t d``; at the first entry the motion stops on the
     face, the normal component of what is left is dropped, and the rest slides on (at
-    most ``max_slides`` times).
+    most ``max_slides`` times). The one slide of the project: the point probe moves its
+    tip with it and the information-gain planner its belief hypotheses.
 
     Parameters
     ----------
-    p, d : ndarray (3,)
-        Start point and wanted displacement.
+    p : ndarray (3,) or (N, 3)
+        Start points.
+    d : ndarray (3,) or (N, 3)
+        Wanted displacements (broadcast against ``p``).
     lo, hi : ndarray (B, 3)
         Lower and upper corners of the (already inflated) boxes.
     max_slides : int
-        How many faces the motion may hit in one call.
+        How many faces a motion may hit in one call.
 
     Returns
     -------
-    end : ndarray (3,)
-        Where the point ends.
-    hit_axes : list of int
-        The axis of each face that was hit (empty in free motion).
+    end : ndarray, the shape of ``p``
+        Where each point ends.
+    n_hits : ndarray (N,) of int, or int for a single point
+        How many faces each motion hit (0 in free motion).
     """
-    p = np.asarray(p, dtype=float).copy()
-    d = np.asarray(d, dtype=float).copy()
-    hits: list[int] = []
+    single = np.ndim(p) == 1
+    p = np.array(p, dtype=float, ndmin=2)
+    d = np.array(np.broadcast_to(d, p.shape), dtype=float)
+    n_hits = np.zeros(len(p), dtype=int)
+    active = np.ones(len(p), dtype=bool)
     for _ in range(max_slides):
-        if not np.any(d):
+        active &= np.any(d != 0.0, axis=1)
+        if not active.any():
             break
-        t_hit, axis, face = 1.0, -1, 0.0
+        ia = np.flatnonzero(active)
+        pa, da = p[ia], d[ia]
+        t_hit = np.ones(len(ia))
+        axis = np.full(len(ia), -1)
+        face = np.zeros(len(ia))
+        parallel = np.abs(da) < _EPS
         for b in range(lo.shape[0]):
-            t_enter, t_exit, enter_axis = -np.inf, np.inf, -1
-            miss = False
-            for a in range(3):
-                if abs(d[a]) < _EPS:
-                    # Parallel to this slab: touching a face while moving along it is not
-                    # a collision (open box), so the test is strict.
-                    if p[a] <= lo[b, a] or p[a] >= hi[b, a]:
-                        miss = True
-                        break
-                    continue
-                t1 = (lo[b, a] - p[a]) / d[a]
-                t2 = (hi[b, a] - p[a]) / d[a]
-                if t1 > t2:
-                    t1, t2 = t2, t1
-                if t1 > t_enter:
-                    t_enter, enter_axis = t1, a
-                t_exit = min(t_exit, t2)
-            if miss or enter_axis < 0 or t_enter > t_exit or t_exit <= 0.0:
-                continue
-            if -1e-9 <= t_enter < t_hit:
-                t_hit, axis = max(t_enter, 0.0), enter_axis
-                face = lo[b, axis] if d[axis] > 0 else hi[b, axis]
-        if axis < 0:
-            p += d
+            # Parallel to a slab: touching a face while moving along it is not a
+            # collision (open box), so the test is strict.
+            miss = np.any(parallel & ((pa <= lo[b]) | (pa >= hi[b])), axis=1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t1 = (lo[b] - pa) / da
+                t2 = (hi[b] - pa) / da
+            t_in = np.where(parallel, -np.inf, np.minimum(t1, t2))
+            t_out = np.where(parallel, np.inf, np.maximum(t1, t2))
+            enter_axis = np.argmax(t_in, axis=1)  # the first of equal entries
+            t_enter = t_in[np.arange(len(ia)), enter_axis]
+            t_exit = t_out.min(axis=1)
+            hit = (~miss & ~np.all(parallel, axis=1) & (t_enter <= t_exit) & (t_exit > 0.0)
+                   & (t_enter >= -1e-9) & (t_enter < t_hit))
+            t_hit = np.where(hit, np.maximum(t_enter, 0.0), t_hit)
+            axis = np.where(hit, enter_axis, axis)
+            entered = da[np.arange(len(ia)), enter_axis] > 0
+            face = np.where(hit, np.where(entered, lo[b, enter_axis], hi[b, enter_axis]), face)
+        free = axis < 0
+        p[ia[free]] += da[free]
+        active[ia[free]] = False
+        h = ~free
+        if not h.any():
             break
-        p += d * t_hit
-        p[axis] = face  # exactly on the face, so the next pass sees it as touching
-        d *= 1.0 - t_hit
-        d[axis] = 0.0
-        hits.append(axis)
-    return p, hits
+        ih, ah = ia[h], axis[h]
+        th = t_hit[h][:, None]
+        p[ih] += da[h] * th
+        p[ih, ah] = face[h]  # exactly on the face, so the next pass sees it as touching
+        d[ih] *= 1.0 - th
+        d[ih, ah] = 0.0
+        n_hits[ih] += 1
+    if single:
+        return p[0], int(n_hits[0])
+    return p, n_hits
 
 
 class PointProbe:
@@ -227,7 +207,7 @@ class PointProbe:
             raise ValueError("commanded velocity must be finite")
         x0 = self._x
         ref = self._ref + v_cmd * self.dt
-        x1, hits = sweep(x0, ref - x0, self._lo, self._hi)
+        x1, n_hits = sweep(x0, ref - x0, self._lo, self._hi)
         x1 = np.clip(x1, self._ws_lo, self._ws_hi)
         # The leash: the reference never runs more than `leash` ahead of the tip, so the
         # force on a blocking solid stays bounded.
@@ -241,7 +221,7 @@ class PointProbe:
         self._x = x1
         self._v = disp / self.dt
         self.time += self.dt
-        in_contact = bool(hits) or float(self.scene.signed_distance(x1[None])[0]) <= (
+        in_contact = n_hits > 0 or float(self.scene.signed_distance(x1[None])[0]) <= (
             self.tip_radius + 1e-6)
         force = self.stiffness * n if in_contact else 0.0
         # The solid holds the reference back: it pushes the tip against the leash.
@@ -257,4 +237,5 @@ class PointProbe:
             q=self.q.copy(),
             tip=x1.copy(),
             contact_force_vector=force_vec,
+            contact_force_max=float(force),
         )

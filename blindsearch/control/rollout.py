@@ -1,12 +1,12 @@
 """Many closed-loop runs as independent seeded tasks, written to a rollout directory.
 
-Layout (contract 5)::
+Layout (what ``blindsearch view`` reads)::
 
     DIR/config.json                  resolved configuration (controller, arm, seeds, ...)
     DIR/summary.parquet              one row per run (the runs' summary.json, flattened)
     DIR/trajectories.png             every run over the table (top and side views)
-    DIR/run_000/trajectory.parquet   one row per control period (loop.TRAJECTORY_COLUMNS)
-    DIR/run_000/summary.json         reached, time, path length, final error, switches ...
+    DIR/run_000/trajectory.parquet   one row per control period (recorder.TRAJECTORY_COLUMNS)
+    DIR/run_000/summary.json         reached, time, path length, final error, reflexes ...
     DIR/run_000/particles.npz        decimated particles (only with record_particles > 0)
 
 Each run is one task ``(index, seed, spec)``: the run's random stream is the index-th child
@@ -68,6 +68,10 @@ def _flatten(summary: dict[str, Any]) -> dict[str, Any]:
         if k == "timing":
             for kk, vv in v.items():
                 out[f"timing_{kk}"] = vv
+        elif k == "reflexes":  # {name: {"activations": n, "seconds": s, ...}}
+            for name, stats in v.items():
+                for kk, vv in stats.items():
+                    out[f"reflex_{name}_{kk}"] = vv
         elif k == "left_table":  # where the tip first went off the table (or None)
             for kk in ("t", "x", "y", "z", "from"):
                 out[f"left_table_{kk}"] = None if v is None else v[kk]

@@ -47,10 +47,11 @@ Modelling choices (not in Barrett's table; documented in docs/wam.md)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from blindsearch.control.arm import StepInfo
 from blindsearch.scene import Scene
 
 # --------------------------------------------------------------------------- Barrett's numbers
@@ -379,45 +380,6 @@ def solve_ik(model, data, site_id: int, target: np.ndarray, q0: np.ndarray | Non
 
 
 # --------------------------------------------------------------------------- the arm
-@dataclass(frozen=True)
-class StepInfo:
-    """What one control period of the arm returns (contract 7).
-
-    Attributes
-    ----------
-    sensation : (4,) array
-        (corner, edge, surface, air) felt at the end of the period.
-    goal_touched : bool
-    contact_force : float
-        Magnitude (N) of the net contact force of the table and block on the fingertip and
-        probe (normal and friction; what a force sensor at the tool plate would read),
-        averaged over the period's simulation steps.
-    odometry : (3,) array
-        Tip displacement over the period measured as the integral of J(q) qdot (m).
-    q : (7,) array
-        Joint angles at the end of the period.
-    tip : (3,) array
-        Fingertip centre at the end of the period (table frame).
-    contact_force_max : float
-        Its largest value (N) at any simulation step of the period.
-    tilt : float
-        Probe tilt from vertical (rad) at the end of the period.
-    contact_force_vector : (3,) array
-        The net contact force on the probe (N, table frame) averaged over the period:
-        its direction tells a side face (horizontal) from the top (vertical, friction 0.3).
-    """
-
-    sensation: np.ndarray
-    goal_touched: bool
-    contact_force: float
-    odometry: np.ndarray
-    q: np.ndarray
-    tip: np.ndarray
-    contact_force_max: float = 0.0
-    tilt: float = 0.0
-    contact_force_vector: np.ndarray = field(default_factory=lambda: np.zeros(3))
-
-
 class WamArm:
     """The simulated WAM with its probe over ``scene``: velocity in, touch and odometry out.
 

@@ -1,10 +1,12 @@
 """Policy models: the 7-D search-strategy GMM, its fitting, files, and GMR controllers.
 
-Public interface (contract 3):
+Public interface:
 
 * :class:`GaussianMixture` -- ``condition``, ``regress``, ``logpdf``, ``sample``, ``marginal``,
   with cached per-``in_dims`` conditioning;
 * :class:`PolicyModel` -- the mixture plus its U feature and scaling, scene and provenance;
+  :class:`PolicyInput` (``PolicyModel.policy_input``) -- the transforms of the policy's input
+  (U floor, frame offset);
 * :func:`load` / :func:`save` -- ``.npz`` (no pickle) + JSON model files;
 * :class:`DirectionConsistentGMR`, :class:`PlainGMR`, :class:`SampledGMR` --
   ``.direction(x_hat, U, current_direction) -> (3,) unit``;
@@ -28,7 +30,7 @@ _WHERE = {
     "load": "files", "save": "files",
     "SEGMENTATIONS": "fit", "FitReport": "fit", "fit_policy": "fit", "plot_bic": "fit",
     "Conditioner": "mixture", "GaussianMixture": "mixture",
-    "DIMS": "model", "PolicyModel": "model",
+    "DIMS": "model", "PolicyInput": "model", "PolicyModel": "model",
     "DirectionConsistentGMR": "policy", "PlainGMR": "policy", "SampledGMR": "policy",
 }
 __all__ = sorted(_WHERE)

@@ -74,6 +74,21 @@ class PolicyModel:
         if self.u_feature not in U_FEATURES:
             raise ValueError(f"u_feature must be one of {U_FEATURES}, got {self.u_feature!r}")
 
+    def policy_input(self, u_floor: float | str | None = "auto",
+                     frame_offset: Any = (0.0, 0.0, 0.0)) -> PolicyInput:
+        """How a robot's belief is handed to this policy (see :class:`PolicyInput`).
+
+        ``u_floor``: "auto" (default) takes the model's recorded :attr:`u_floor`, a number
+        in [0, 1] sets one, None: no floor.
+        """
+        if isinstance(u_floor, str):
+            if u_floor != "auto":
+                raise ValueError(f"u_floor must be a number, 'auto' or None, got {u_floor!r}")
+            u_floor = self.u_floor
+        return PolicyInput(self.u_feature, self.u_bounds, u_floor,
+                           tuple(float(v) for v in np.asarray(frame_offset,
+                                                              dtype=float).reshape(3)))
+
     @property
     def n_components(self) -> int:
         """K."""
@@ -104,3 +119,47 @@ class PolicyModel:
         if x_hat.ndim == 1:
             return np.concatenate([x_hat, u.reshape(1)])
         return np.column_stack([x_hat, np.broadcast_to(u, x_hat.shape[:1])])
+
+
+@dataclass(frozen=True)
+class PolicyInput:
+    """The transforms of a policy's input: from a robot's belief to the (x̂, raw U) the
+    mixture is conditioned on.
+
+    * ``u_floor``: condition on ``max(U, u_floor)`` (rescaled U in [0, 1]). The robot's
+      odometry is precise, so it localises more tightly than the demonstrators and its U
+      runs below their data; there the conditional is decided by the U tails of a few
+      broad, table-wide components and can point away from the goal, or up, off the table
+      (docs/control.md). ``blindsearch fit`` records the 10 % quantile of the training U
+      as the model's floor; None: no floor.
+    * ``frame_offset``: added to x̂: the model's position frame relative to the table
+      frame of the fingertip centre (e.g. a model learned from a tracked hand whose marker
+      sat higher above the table than the robot's fingertip centre).
+
+    Calling it maps ``(x_hat, raw_u)`` to the conditioning pair; the logged U is not
+    affected.
+    """
+
+    u_feature: str
+    u_bounds: tuple[float, float]
+    u_floor: float | None = None
+    frame_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        if self.u_floor is not None and not 0.0 <= self.u_floor <= 1.0:
+            raise ValueError("u_floor must be in [0, 1]")
+        lo, hi = self.u_bounds
+        # Derived once: the floor in raw units and the offset as an array.
+        object.__setattr__(self, "_raw_floor", None if self.u_floor is None
+                           else lo + float(self.u_floor) * (hi - lo))
+        object.__setattr__(self, "_offset", np.asarray(self.frame_offset, dtype=float))
+
+    def __call__(self, x_hat: np.ndarray, raw_u: float) -> tuple[np.ndarray, float]:
+        """``(x_hat + frame_offset, max(raw_u, floor))``."""
+        if self._raw_floor is not None:
+            raw_u = max(raw_u, self._raw_floor)
+        return np.asarray(x_hat, dtype=float) + self._offset, raw_u
+
+    def config(self) -> dict[str, Any]:
+        return {"u_feature": self.u_feature, "u_floor": self.u_floor,
+                "frame_offset": list(self.frame_offset)}

@@ -1,0 +1,139 @@
+"""One control period of the closed loop (method.md section 6, the paper's Figure 5)::
+
+    sensation + odometry -> BeliefTracker (particle filter -> belief GMM -> x̂, U)
+                         -> controller (direction x speed law) -> arm.command(v)
+                         -> Percept (motion, force, touch) -> controller.observe
+
+Choices (parameters of :class:`Stepper`):
+
+* ``belief_every``: the belief is updated every that many control periods, with the
+  odometry summed over them and the latest sensation (1 = every period). The controller
+  is asked for a velocity on each update and its output is held in between (its inputs
+  have not changed). Period 0 stands still and feels: the first update uses its sensation.
+* ``heading``: the direction-consistency reference handed to the controller. "measured"
+  (default): the direction of the tip's measured motion over the last period (odometry;
+  the robot knows it from J(q) q̇), falling back to the last command when the tip is
+  (nearly) still, e.g. pushed against a face; "command": the last commanded direction.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from blindsearch.belief import BeliefTracker
+from blindsearch.control.arm import Arm, StepInfo
+from blindsearch.control.controllers import Controller
+from blindsearch.control.percept import Percept
+
+HEADINGS: tuple[str, ...] = ("measured", "command")
+
+
+@dataclass(frozen=True)
+class Period:
+    """What one :meth:`Stepper.step` did: from ``t0`` to ``t1`` (s), the arm's report, the
+    commanded velocity and its norm, and whether the belief was updated first."""
+
+    t0: float
+    t1: float
+    info: StepInfo
+    command: np.ndarray
+    speed: float
+    fresh: bool
+
+
+class Stepper:
+    """Arm, belief tracker and controller, advanced one control period at a time.
+
+    Parameters
+    ----------
+    arm : Arm
+        Reset to the start already.
+    tracker : BeliefTracker
+        The robot's belief.
+    controller : Controller
+        Reset for the episode already.
+    dt : float
+        The control period (s).
+    belief_every : int
+        Belief update every that many periods.
+    heading : {"measured", "command"}
+        Direction-consistency reference (see the module docstring).
+    filter_noise : float, optional
+        Motion-noise standard deviation (m per belief step); None = the tracker's own.
+    """
+
+    def __init__(self, arm: Arm, tracker: BeliefTracker, controller: Controller, dt: float,
+                 belief_every: int = 2, heading: str = "measured",
+                 filter_noise: float | None = None) -> None:
+        if heading not in HEADINGS:
+            raise ValueError("heading must be 'measured' or 'command'")
+        if belief_every < 1:
+            raise ValueError("belief_every must be >= 1")
+        self.arm, self.tracker, self.controller = arm, tracker, controller
+        self.dt, self.belief_every, self.heading = float(dt), int(belief_every), heading
+        self.filter_noise = filter_noise
+        self.summary = tracker.summary()
+        self.t = 0.0
+        self.n_belief = 0
+        self.timing = {"physics": 0.0, "belief": 0.0, "controller": 0.0}
+        self._info: StepInfo | None = None
+        self._odo = np.zeros(3)  # odometry since the last belief update
+        self._pending = 0  # periods since the last belief update
+        self._v = np.zeros(3)
+        self._last_dir = np.zeros(3)
+        self._heading = np.zeros(3)
+
+    def step(self) -> Period:
+        """Run one control period."""
+        c, clock, timing = self.controller, time.perf_counter, self.timing
+        fresh = self._info is not None and (self.n_belief == 0
+                                            or self._pending >= self.belief_every)
+        if fresh:
+            t0 = clock()
+            self.summary = self.tracker.step(self._odo, np.asarray(self._info.sensation,
+                                                                   dtype=float),
+                                             self.filter_noise)
+            timing["belief"] += clock() - t0
+            self._odo[:] = 0.0
+            self._pending = 0
+            self.n_belief += 1
+        t0 = clock()
+        c.advance(self.dt)
+        if fresh:
+            belief = (self.tracker.particles, self.tracker.weights) if c.wants_particles \
+                else None
+            self._v = np.asarray(c.velocity(self.summary, self._heading, belief), dtype=float)
+        timing["controller"] += clock() - t0
+        v = self._v
+        sp = float(np.linalg.norm(v))
+        if sp > 1e-12:
+            self._last_dir = v / sp
+
+        t0 = clock()
+        info = self.arm.command(v)
+        timing["physics"] += clock() - t0
+        self._pending += 1
+        odo = np.asarray(info.odometry, dtype=float)
+        self._odo += odo
+        on = float(np.linalg.norm(odo))
+        # Measured heading: the tip's own motion, unless it barely moved (blocked, or
+        # just starting), when the command is the better statement of where we go.
+        if self.heading == "measured" and on > 0.2 * max(sp, 1e-3) * self.dt:
+            self._heading = odo / on
+        else:
+            self._heading = self._last_dir.copy()
+        t_start, t_end = self.t, self.t + self.dt
+        t0 = clock()
+        c.observe(Percept(t=t_end, dt=self.dt, command=v, speed=sp, odometry=odo,
+                          measured_speed=on / self.dt, contact_force=float(info.contact_force),
+                          contact_force_vector=np.asarray(info.contact_force_vector,
+                                                          dtype=float),
+                          sensation=np.asarray(info.sensation, dtype=float),
+                          summary=self.summary))
+        timing["controller"] += clock() - t0
+        self.t = t_end
+        self._info = info
+        return Period(t_start, t_end, info, v, sp, fresh)
