@@ -10,9 +10,9 @@ import pytest
 
 from blindsearch.control import CONTROLLER_NAMES, SpeedLaw, make_controller
 from blindsearch.control.controllers import voxel_entropy
-from blindsearch.control.kinematic import sweep
 from blindsearch.errors import BadInput
 from blindsearch.scene import Scene
+from blindsearch.solids import sweep
 
 SCENE = Scene.default()
 

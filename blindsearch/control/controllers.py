@@ -44,9 +44,9 @@ import numpy as np
 from blindsearch.belief import BeliefSummary
 from blindsearch.belief.models import TouchModel
 from blindsearch.belief.resampling import systematic
-from blindsearch.control.kinematic import sweep
 from blindsearch.control.percept import Percept
 from blindsearch.scene import Scene
+from blindsearch.solids import sweep
 
 CONTROLLER_NAMES: tuple[str, ...] = ("gmr", "gmr-plain", "greedy", "hybrid", "infogain")
 """Names accepted by :func:`make_controller`."""

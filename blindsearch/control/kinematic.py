@@ -30,8 +30,7 @@ import numpy as np
 
 from blindsearch.control.arm import StepInfo
 from blindsearch.scene import Scene
-
-_EPS = 1e-12
+from blindsearch.solids import sweep
 
 
 def _push_out(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -48,84 +47,6 @@ def _push_out(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         a = int(np.argmin(depth))
         p[a] = lo[b, a] if below[a] < above[a] else hi[b, a]
     return p
-
-
-def sweep(p: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-          max_slides: int = 4) -> tuple[np.ndarray, np.ndarray]:
-    """Move points from ``p`` by ``d`` through axis-aligned boxes they may not enter.
-
-    Slab method on each segment ``p + t d``; at the first entry the motion stops on the
-    face, the normal component of what is left is dropped, and the rest slides on (at
-    most ``max_slides`` times). The one slide of the project: the point probe moves its
-    tip with it and the information-gain planner its belief hypotheses.
-
-    Parameters
-    ----------
-    p : ndarray (3,) or (N, 3)
-        Start points.
-    d : ndarray (3,) or (N, 3)
-        Wanted displacements (broadcast against ``p``).
-    lo, hi : ndarray (B, 3)
-        Lower and upper corners of the (already inflated) boxes.
-    max_slides : int
-        How many faces a motion may hit in one call.
-
-    Returns
-    -------
-    end : ndarray, the shape of ``p``
-        Where each point ends.
-    n_hits : ndarray (N,) of int, or int for a single point
-        How many faces each motion hit (0 in free motion).
-    """
-    single = np.ndim(p) == 1
-    p = np.array(p, dtype=float, ndmin=2)
-    d = np.array(np.broadcast_to(d, p.shape), dtype=float)
-    n_hits = np.zeros(len(p), dtype=int)
-    active = np.ones(len(p), dtype=bool)
-    for _ in range(max_slides):
-        active &= np.any(d != 0.0, axis=1)
-        if not active.any():
-            break
-        ia = np.flatnonzero(active)
-        pa, da = p[ia], d[ia]
-        t_hit = np.ones(len(ia))
-        axis = np.full(len(ia), -1)
-        face = np.zeros(len(ia))
-        parallel = np.abs(da) < _EPS
-        for b in range(lo.shape[0]):
-            # Parallel to a slab: touching a face while moving along it is not a
-            # collision (open box), so the test is strict.
-            miss = np.any(parallel & ((pa <= lo[b]) | (pa >= hi[b])), axis=1)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t1 = (lo[b] - pa) / da
-                t2 = (hi[b] - pa) / da
-            t_in = np.where(parallel, -np.inf, np.minimum(t1, t2))
-            t_out = np.where(parallel, np.inf, np.maximum(t1, t2))
-            enter_axis = np.argmax(t_in, axis=1)  # the first of equal entries
-            t_enter = t_in[np.arange(len(ia)), enter_axis]
-            t_exit = t_out.min(axis=1)
-            hit = (~miss & ~np.all(parallel, axis=1) & (t_enter <= t_exit) & (t_exit > 0.0)
-                   & (t_enter >= -1e-9) & (t_enter < t_hit))
-            t_hit = np.where(hit, np.maximum(t_enter, 0.0), t_hit)
-            axis = np.where(hit, enter_axis, axis)
-            entered = da[np.arange(len(ia)), enter_axis] > 0
-            face = np.where(hit, np.where(entered, lo[b, enter_axis], hi[b, enter_axis]), face)
-        free = axis < 0
-        p[ia[free]] += da[free]
-        active[ia[free]] = False
-        h = ~free
-        if not h.any():
-            break
-        ih, ah = ia[h], axis[h]
-        th = t_hit[h][:, None]
-        p[ih] += da[h] * th
-        p[ih, ah] = face[h]  # exactly on the face, so the next pass sees it as touching
-        d[ih] *= 1.0 - th
-        d[ih, ah] = 0.0
-        n_hits[ih] += 1
-    if single:
-        return p[0], int(n_hits[0])
-    return p, n_hits
 
 
 class PointProbe:

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from blindsearch.scene import Scene
+from blindsearch.solids import slab_entry
 
 
 @dataclass(frozen=True)
@@ -67,12 +68,16 @@ def slide(scene: Scene, start: np.ndarray, target: np.ndarray, passes: int = 3,
     """Where a point moving from ``start`` towards ``target`` ends up.
 
     The point cannot enter a solid box of ``scene``: when ``target`` lies inside one, the
-    coordinate of the face the segment entered through last (the standard slab test) is
-    clamped to that face, so the motion along the face is kept (sliding). A push against a
-    side face within ``step_height`` below the box's top lifts the point onto the top
-    instead (a hand pressed against the rim from just below it rolls over it; a point
-    would hang there forever). It also cannot leave the workspace (a real bound: the
-    arm's reach). ``start`` must be feasible.
+    coordinate of the face the segment entered through last (the slab test,
+    :func:`blindsearch.solids.slab_entry`) is clamped to that face, so the motion along the
+    face is kept (sliding). A push against a side face within ``step_height`` below the
+    box's top lifts the point onto the top instead (a hand pressed against the rim from
+    just below it rolls over it; a point would hang there forever). It also cannot leave
+    the workspace (a real bound: the arm's reach). ``start`` must be feasible.
+
+    The hand's end point is clamped where the robot's probe is swept
+    (:func:`blindsearch.solids.sweep`): the two agree for one contact, and the hand rolls
+    over a rim that the probe must be lifted over (the ``lift`` reflex).
     """
     p = np.asarray(start, dtype=float)
     q = np.clip(np.asarray(target, dtype=float), scene.workspace.lo, scene.workspace.hi)
@@ -82,19 +87,15 @@ def slide(scene: Scene, start: np.ndarray, target: np.ndarray, passes: int = 3,
             lo, hi = box.lo, box.hi
             if not np.all((q > lo) & (q < hi)):
                 continue
-            best_axis, best_t, best_face = -1, -np.inf, 0.0
+            # The face the segment entered through last (the slab test), if the start was
+            # outside it (within 1e-12: a hand resting on the face).
             d = q - p
-            for a in range(3):
-                if p[a] >= hi[a] - 1e-12 and d[a] < 0:
-                    face = hi[a]
-                elif p[a] <= lo[a] + 1e-12 and d[a] > 0:
-                    face = lo[a]
-                else:
-                    continue
-                t = (face - p[a]) / d[a]
-                if t > best_t:
-                    best_axis, best_t, best_face = a, t, face
-            if best_axis < 0:
+            best_axis = int(slab_entry(p[None], d[None], lo, hi)[1][0])
+            if p[best_axis] >= hi[best_axis] - 1e-12 and d[best_axis] < 0:
+                best_face = hi[best_axis]
+            elif p[best_axis] <= lo[best_axis] + 1e-12 and d[best_axis] > 0:
+                best_face = lo[best_axis]
+            else:
                 # Start was (numerically) inside: push out through the nearest face.
                 s = box.inward(q[None])[0]
                 best_axis = int(np.argmin(s))
