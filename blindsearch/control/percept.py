@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from blindsearch.belief import BeliefSummary
 
 
-@dataclass(frozen=True)
-class Percept:
+class Percept(NamedTuple):
     """One control period as the controller stack sees it, handed over after the arm moved.
+
+    (A named tuple, not a frozen dataclass: one is built every control period, and a
+    frozen dataclass's constructor costs 2.5x as much.)
 
     Attributes
     ----------

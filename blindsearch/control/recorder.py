@@ -38,6 +38,14 @@ _FLOAT = tuple(c for c in TRAJECTORY_COLUMNS if c not in _BOOL + ("mode", "mode_
 _NO_WEIGHTS = np.zeros(0, np.float32)
 
 
+def _span(first: str, last: str) -> slice:
+    """The float columns ``first`` .. ``last`` (adjacent in :data:`TRAJECTORY_COLUMNS`)."""
+    i, j = _FLOAT.index(first), _FLOAT.index(last) + 1
+    assert _FLOAT[i:j] == tuple(TRAJECTORY_COLUMNS)[
+        list(TRAJECTORY_COLUMNS).index(first):list(TRAJECTORY_COLUMNS).index(last) + 1]
+    return slice(i, j)
+
+
 class Recorder:
     """Preallocated columns for at most ``n_max`` periods, and decimated particles.
 
@@ -50,10 +58,15 @@ class Recorder:
         passes to :meth:`particles` (0 = none).
     """
 
+    # Where each float column (and each vector of adjacent ones) sits in a row.
+    _COL = {c: i for i, c in enumerate(_FLOAT)}
+    _TIP, _XHAT = _span("x", "z"), _span("bx", "bz")
+    _TOUCH, _CMD, _Q = _span("s_corner", "s_air"), _span("vx", "vz"), _span("q0", "q6")
+
     def __init__(self, n_max: int, particles: int = 0) -> None:
         self.n = 0
         self.n_particles = int(particles)
-        self._f = {c: np.full(n_max, np.nan) for c in _FLOAT}
+        self._rows = np.full((n_max, len(_FLOAT)), np.nan)
         self._b = {c: np.zeros(n_max, dtype=bool) for c in _BOOL}
         self._mode: list[str] = []
         self._weights: list[np.ndarray] = []
@@ -64,28 +77,26 @@ class Recorder:
     def row(self, period: Period, summary: BeliefSummary, controller: Controller) -> None:
         """Record one period (its end time, the true tip, the belief it acted on, the
         command, the touch, and what acted)."""
-        k, f, info = self.n, self._f, period.info
-        f["t"][k] = period.t1
+        k, c, info = self.n, self._COL, period.info
+        r = self._rows[k]
         tip = np.asarray(info.tip, dtype=float)
         xh = np.asarray(summary.x_hat, dtype=float)
-        f["x"][k], f["y"][k], f["z"][k] = tip
-        f["bx"][k], f["by"][k], f["bz"][k] = xh
-        f["err"][k] = float(np.linalg.norm(xh - tip))
-        f["U"][k] = float(summary.U)
-        f["H_lower"][k] = float(summary.H_lower)
-        f["sigma_max"][k] = float(summary.sigma_max)
-        f["u_scaled"][k] = controller.u_scaled(summary)
-        f["n_modes"][k] = float(summary.n_modes)
-        f["ess"][k] = float(summary.ess)
-        f["s_corner"][k], f["s_edge"][k], f["s_surface"][k], f["s_air"][k] = \
-            np.asarray(info.sensation, dtype=float)
-        f["vx"][k], f["vy"][k], f["vz"][k] = period.command
-        f["speed"][k] = period.speed
-        f["contact_force"][k] = float(info.contact_force)
-        f["n_switches"][k] = float(controller.n_switches)
-        q = np.asarray(info.q, dtype=float)
-        for i in range(7):
-            f[f"q{i}"][k] = q[i]
+        r[c["t"]] = period.t1
+        r[self._TIP] = tip
+        r[self._XHAT] = xh
+        r[c["err"]] = float(np.linalg.norm(xh - tip))
+        r[c["U"]] = float(summary.U)
+        r[c["H_lower"]] = float(summary.H_lower)
+        r[c["sigma_max"]] = float(summary.sigma_max)
+        r[c["u_scaled"]] = controller.u_scaled(summary)
+        r[c["n_modes"]] = float(summary.n_modes)
+        r[c["ess"]] = float(summary.ess)
+        r[self._TOUCH] = np.asarray(info.sensation, dtype=float)
+        r[self._CMD] = period.command
+        r[c["speed"]] = period.speed
+        r[c["contact_force"]] = float(info.contact_force)
+        r[c["n_switches"]] = float(controller.n_switches)
+        r[self._Q] = np.asarray(info.q, dtype=float)
         self._b["resampled"][k] = bool(summary.resampled)
         self._b["reinit"][k] = bool(summary.reinit)
         self._b["goal_touched"][k] = bool(info.goal_touched)
@@ -100,7 +111,7 @@ class Recorder:
 
     def last(self, column: str) -> float:
         """The last recorded value of a float column."""
-        return float(self._f[column][self.n - 1])
+        return float(self._rows[self.n - 1, self._COL[column]])
 
     def particles(self, t: float, tracker: BeliefTracker) -> None:
         """Keep ``n_particles`` of the tracker's particles and weights at time ``t``."""
@@ -113,7 +124,7 @@ class Recorder:
     def trajectory(self) -> pd.DataFrame:
         """The rows so far, columns in :data:`TRAJECTORY_COLUMNS` order."""
         n = self.n
-        cols: dict[str, object] = {c: self._f[c][:n] for c in _FLOAT}
+        cols: dict[str, object] = {c: self._rows[:n, i] for c, i in self._COL.items()}
         cols.update({c: self._b[c][:n] for c in _BOOL})
         for c in _INT:
             cols[c] = cols[c].astype("int64")

@@ -56,7 +56,11 @@ _UP = (0.0, 0.0, 1.0)
 
 # ------------------------------------------------------------------------ detectors
 def stalled(commanded_speed: Any, measured_speed: Any, frac: float = 0.2) -> Any:
-    """Moving at under ``frac`` of a (non-zero) commanded speed. Scalars or arrays."""
+    """Moving at under ``frac`` of a (non-zero) commanded speed. Scalars (the reflexes,
+    every control period) or arrays (a trajectory, afterwards)."""
+    if isinstance(commanded_speed, float) and isinstance(measured_speed, float):
+        # Plain floats: the same comparisons, without numpy's per-scalar overhead.
+        return commanded_speed > 1e-3 and measured_speed < frac * commanded_speed
     cs = np.asarray(commanded_speed)
     return (cs > 1e-3) & (np.asarray(measured_speed) < frac * cs)
 
@@ -64,20 +68,22 @@ def stalled(commanded_speed: Any, measured_speed: Any, frac: float = 0.2) -> Any
 def held_back(commanded_speed: Any, measured_speed: Any, contact_force: Any,
               frac: float = 0.2) -> Any:
     """Held back without contact: :func:`stalled` with no contact force, i.e. stopped by
-    the arm's reach or the workspace wall, not by a solid. Scalars (the loop, step by
-    step) or arrays (a trajectory, afterwards)."""
+    the arm's reach or the workspace wall, not by a solid. Scalars or arrays."""
+    if isinstance(contact_force, float):
+        return stalled(commanded_speed, measured_speed, frac) and contact_force < 1e-6
     return stalled(commanded_speed, measured_speed, frac) & (np.asarray(contact_force) < 1e-6)
 
 
 def pressed_sideways(command: Any, measured_speed: float, contact_force: float,
-                     frac: float = 0.2, max_vertical: float = 0.5) -> bool:
+                     frac: float = 0.2, max_vertical: float = 0.5,
+                     speed: float | None = None) -> bool:
     """Stopped by a solid while pushing sideways: :func:`stalled` with a contact force,
     and the command within 60 degrees of horizontal (|v_z| < ``max_vertical`` |v|:
-    pressing down onto the table is not this)."""
+    pressing down onto the table is not this). ``speed``: ``|command|`` if known."""
     v = np.asarray(command, dtype=float)
-    sp = float(np.linalg.norm(v))
-    return bool(stalled(sp, measured_speed, frac) and contact_force > 1e-6
-                and abs(v[2]) < max_vertical * sp)
+    sp = float(np.linalg.norm(v)) if speed is None else speed
+    return bool(stalled(sp, float(measured_speed), frac) and contact_force > 1e-6
+                and abs(float(v[2])) < max_vertical * sp)
 
 
 def against_wall(force: Any, min_force: float = 0.5, max_vertical: float = 0.5
@@ -173,7 +179,8 @@ class Lift(Reflex):
         self._dir = np.array(_UP)
 
     def observe(self, t: float, p: Percept) -> None:
-        pressed = pressed_sideways(p.command, p.measured_speed, p.contact_force)
+        pressed = pressed_sideways(p.command, p.measured_speed, p.contact_force,
+                                   speed=p.speed)
         self._pressed_for = self._pressed_for + p.dt if pressed else 0.0
         if 0 < self.pressed_after <= self._pressed_for and t >= self._until:
             self._until = t + self.hold
@@ -265,9 +272,8 @@ class Descend(Reflex):
         self._for = self._for + p.dt if nothing else 0.0
 
     def propose(self, t: float, x_hat: np.ndarray) -> np.ndarray | None:
-        over_top = (x_hat[2] > self.scene.table_top
-                    and not off_footprint(self.scene, x_hat, 0.0))
-        if self._for >= self.after and over_top:
+        if (self._for >= self.after and x_hat[2] > self.scene.table_top
+                and not off_footprint(self.scene, x_hat, 0.0)):
             if not self._on:
                 self.activations += 1
             self._on = True
