@@ -31,8 +31,7 @@ reference of benchmarks/bench_belief_step.py), at 1/150 to 1/1100 of its cost:
   partition in 15 %, while two draws of the reference disagreed in 17 %;
 * the modes are the components heavier than ``min_weight`` (0.1 %).
 
-**``kernel="gaussian"``** (the default until 16 Dec 2026; still available), our own
-summary:
+**``kernel="gaussian"``** (the alternative), our own summary:
 
 * seeds: ``n_seeds`` particles picked deterministically in proportion to their weight
   (systematic selection with offset 1/2, so no random stream is consumed), plus the
@@ -64,14 +63,13 @@ summary:
 
 Why the flat kernel is the default (benchmarks/RESULTS.md, sections 1d-1f;
 docs/belief.md): it meets the agreement tolerances with the reference wherever the
-reference reproduces itself (22 of 23 snapshots; the Gaussian summary 11 of 29); since the
-EM and mean-shift speed-ups of 16 Dec it costs the closed loop what the Gaussian summary
-cost before them; it recovers from a wrong belief as often (11 of 24 seeds) and localises
-nearly as often (38 of 40 against 39). In the closed loop's air-teleport scenario with the
-*greedy* baseline it recovered in 0 of 16 seeds (the Gaussian summary in 3): greedy,
-aiming at the block from an x̂ that sits anywhere in a belief spread through the air,
-recovers only by chance, with either summary; the paper's experiment is the learned
-policy's, which is what ``tests/test_loop.py`` checks.
+reference reproduces itself (22 of 23 snapshots; the Gaussian summary 11 of 29); it costs
+the closed loop about what the Gaussian summary does (1.08x a control period); it recovers
+from a wrong belief as often (11 of 24 seeds) and localises nearly as often (38 of 40
+against 39). In the closed loop's air-teleport scenario with the *greedy* baseline it
+recovered in 0 of 16 seeds (the Gaussian summary in 3): greedy, aiming at the block from
+an x̂ that sits anywhere in a belief spread through the air, recovers only by chance, with
+either summary; the paper's experiment is the learned policy's.
 
 The result lists the mode components first, heaviest first, so ``means[0]`` is x̂, then
 the other components, heaviest first (:class:`BeliefGMM` says how many are modes).

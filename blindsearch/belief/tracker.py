@@ -95,8 +95,8 @@ class BeliefTracker:
         kernel's default).
     gmm : dict, optional
         Further :func:`fit_belief_mixture` settings, e.g. ``{"kernel": "gaussian"}`` for
-        the earlier Gaussian-kernel summary (the default, ``"flat"``, is the one that
-        agrees with scikit-learn's MeanShift + GaussianMixture).
+        the Gaussian-kernel summary (the default, ``"flat"``, is the one that agrees with
+        scikit-learn's MeanShift + GaussianMixture).
     **filter_params
         Passed to :class:`ParticleFilter` (``likelihood_floor``, ``resample_threshold``,
         ``resampler``, ``kernel``, ``jitter_cap``, ``n_moves``, ``uniform_fraction``,

@@ -3,7 +3,8 @@
 Public names (imported lazily, so ``blindsearch --help`` stays fast):
 
 * :func:`make_controller` (``gmr``, ``gmr-plain``, ``greedy``, ``hybrid``, ``infogain``),
-  :data:`CONTROLLER_NAMES`, :class:`Controller`, :class:`SpeedLaw`;
+  :data:`CONTROLLER_NAMES`, :class:`Controller` (the base class) and :class:`SearchController`
+  (the protocol the loop needs), :class:`SpeedLaw`;
 * the reflex layer: :class:`ReflexArbiter`, :data:`REFLEXES`, :data:`DEFAULT_REFLEXES`,
   :func:`make_reflexes`, and the :class:`Percept` every controller observes;
 * :func:`run_episode`, :class:`Teleport`, :class:`EpisodeResult`; its parts
@@ -23,6 +24,7 @@ _EXPORTS = {
     "make_controller": "blindsearch.control.controllers",
     "CONTROLLER_NAMES": "blindsearch.control.controllers",
     "Controller": "blindsearch.control.controllers",
+    "SearchController": "blindsearch.control.controllers",
     "SpeedLaw": "blindsearch.control.controllers",
     "ReflexArbiter": "blindsearch.control.reflexes",
     "REFLEXES": "blindsearch.control.reflexes",

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -47,6 +47,12 @@ from blindsearch.belief.resampling import systematic
 from blindsearch.control.percept import Percept
 from blindsearch.scene import Scene
 from blindsearch.solids import sweep
+
+if TYPE_CHECKING:
+    from blindsearch.models import PolicyModel
+
+Particles = tuple[np.ndarray, np.ndarray]
+"""The filter's ``(particles (N, 3), weights (N,))``, for a controller that wants them."""
 
 CONTROLLER_NAMES: tuple[str, ...] = ("gmr", "gmr-plain", "greedy", "hybrid", "infogain")
 """Names accepted by :func:`make_controller`."""
@@ -91,6 +97,30 @@ def _unit(v: np.ndarray) -> np.ndarray | None:
     return np.asarray(v, dtype=float) / n
 
 
+class SearchController(Protocol):
+    """What the closed loop needs of a controller (:class:`Controller` implements it; a
+    policy from elsewhere can too, without subclassing)."""
+
+    name: str
+    mode: str
+    n_switches: int
+    last_weights: np.ndarray | None
+    wants_particles: bool
+
+    def reset(self, rng: np.random.Generator) -> None: ...
+
+    def advance(self, dt: float) -> None: ...
+
+    def velocity(self, summary: BeliefSummary, heading: np.ndarray,
+                 belief: Particles | None = None) -> np.ndarray: ...
+
+    def observe(self, percept: Percept) -> None: ...
+
+    def u_scaled(self, summary: BeliefSummary) -> float: ...
+
+    def reflex_stats(self) -> dict[str, dict[str, float]]: ...
+
+
 class Controller:
     """Base class: direction from a subclass, speed from the :class:`SpeedLaw`.
 
@@ -131,14 +161,20 @@ class Controller:
         it; the reflex arbiter's detectors read it."""
 
     def direction(self, summary: BeliefSummary, heading: np.ndarray,
-                  belief: Any = None) -> np.ndarray:
+                  belief: Particles | None = None) -> np.ndarray:
         raise NotImplementedError
 
     def velocity(self, summary: BeliefSummary, heading: np.ndarray,
-                 belief: Any = None) -> np.ndarray:
+                 belief: Particles | None = None) -> np.ndarray:
         """Commanded velocity (3,) m/s for the current belief ``summary``."""
-        d = _unit(self.direction(summary, np.asarray(heading, dtype=float), belief))
-        if d is None:  # a degenerate output: keep going the way we went
+        return self._at_speed(summary, self.direction(summary, np.asarray(heading, dtype=float),
+                                                      belief))
+
+    def _at_speed(self, summary: BeliefSummary, direction: np.ndarray) -> np.ndarray:
+        """``direction`` at the speed law's speed; a degenerate direction keeps going the
+        way the last command went."""
+        d = _unit(direction)
+        if d is None:
             d = self._last_dir
         self._last_dir = d
         return self.speed_law.speed(summary.x_hat, self.goal) * d
@@ -162,7 +198,7 @@ class GreedyController(Controller):
     name = "greedy"
 
     def direction(self, summary: BeliefSummary, heading: np.ndarray,
-                  belief: Any = None) -> np.ndarray:
+                  belief: Particles | None = None) -> np.ndarray:
         self.mode = "greedy"
         return self.goal - np.asarray(summary.x_hat, dtype=float)
 
@@ -188,7 +224,7 @@ class GMRController(Controller):
         floor) and on x̂ + ``frame_offset``.
     """
 
-    def __init__(self, model: Any, scene: Scene, speed: SpeedLaw | None = None,
+    def __init__(self, model: PolicyModel, scene: Scene, speed: SpeedLaw | None = None,
                  plain: bool = False, temperature: float = 1.0,
                  gmr_params: dict[str, Any] | None = None, u_floor: float | str | None = "auto",
                  frame_offset: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
@@ -222,7 +258,7 @@ class GMRController(Controller):
         return float(self.model.scale_u(self.raw_u(summary)))
 
     def direction(self, summary: BeliefSummary, heading: np.ndarray,
-                  belief: Any = None) -> np.ndarray:
+                  belief: Particles | None = None) -> np.ndarray:
         if self._policy is None:
             raise RuntimeError("call reset(rng) before the first step")
         self.mode = self.name
@@ -246,7 +282,7 @@ class HybridController(GMRController):
     counts as a mode switch. Other keyword arguments are :class:`GMRController`'s.
     """
 
-    def __init__(self, model: Any, scene: Scene, speed: SpeedLaw | None = None,
+    def __init__(self, model: PolicyModel, scene: Scene, speed: SpeedLaw | None = None,
                  threshold: float = 0.062, hysteresis: float = 0.05, **gmr: Any) -> None:
         super().__init__(model, scene, speed, plain=False, **gmr)
         self.name = "hybrid"
@@ -261,7 +297,7 @@ class HybridController(GMRController):
         self._handovers = 0
 
     def direction(self, summary: BeliefSummary, heading: np.ndarray,
-                  belief: Any = None) -> np.ndarray:
+                  belief: Particles | None = None) -> np.ndarray:
         u = self.u_scaled(summary)
         if not self._greedy and u < self.threshold:
             self._greedy, self._handovers = True, self._handovers + 1
@@ -379,7 +415,7 @@ class InfoGainController(Controller):
         self.last_scores = None
 
     # -- belief samples
-    def _draw(self, summary: BeliefSummary, belief: Any) -> np.ndarray:
+    def _draw(self, summary: BeliefSummary, belief: Particles | None) -> np.ndarray:
         n = self.n_particles
         if belief is not None:
             parts, w = belief
@@ -455,7 +491,7 @@ class InfoGainController(Controller):
         return scores, dirs
 
     def direction(self, summary: BeliefSummary, heading: np.ndarray,
-                  belief: Any = None) -> np.ndarray:
+                  belief: Particles | None = None) -> np.ndarray:
         self.mode = "infogain"
         if self._held is not None and self.t - self._plan_t < self.replan_period:
             return self._held
@@ -480,7 +516,7 @@ class InfoGainController(Controller):
 
 
 # ---------------------------------------------------------------------------- factory
-def make_controller(name: str, model: Any = None, scene: Scene | None = None,
+def make_controller(name: str, model: PolicyModel | None = None, scene: Scene | None = None,
                     reflexes: str | Sequence[Any] | None = "default",
                     **params: Any) -> Controller:
     """Build a controller by name, wrapped in its safety reflexes.

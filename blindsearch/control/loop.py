@@ -34,7 +34,7 @@ import pandas as pd
 
 from blindsearch.belief import BeliefSummary, BeliefTracker
 from blindsearch.control.arm import Arm, make_arm
-from blindsearch.control.controllers import Controller
+from blindsearch.control.controllers import SearchController
 from blindsearch.control.metrics import episode_summary
 from blindsearch.control.recorder import Recorder
 from blindsearch.control.stepper import Stepper
@@ -141,7 +141,7 @@ def make_tracker(scene: Scene, n_particles: int, rng: np.random.Generator, init:
     return BeliefTracker(scene, n_particles=n_particles, rng=rng, init=init, **tp)
 
 
-def run_episode(controller: Controller, scene: Scene, start: Any, rng: np.random.Generator,
+def run_episode(controller: SearchController, scene: Scene, start: Any, rng: np.random.Generator,
                 teleport: Teleport | None = None, *, arm: str | Arm = "point",
                 n_particles: int = 1000, init: Any = None, time_budget: float = 120.0,
                 control_rate: float = 100.0, belief_every: int = 2,
@@ -154,7 +154,7 @@ def run_episode(controller: Controller, scene: Scene, start: Any, rng: np.random
 
     Parameters
     ----------
-    controller : Controller
+    controller : SearchController
         From :func:`blindsearch.control.make_controller` (with its reflexes).
     scene : Scene
         The map.

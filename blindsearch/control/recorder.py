@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 
 from blindsearch.belief import BeliefSummary, BeliefTracker
-from blindsearch.control.controllers import Controller
+from blindsearch.control.controllers import SearchController
 from blindsearch.control.stepper import Period
 
 TRAJECTORY_COLUMNS: dict[str, str] = {
@@ -74,7 +74,7 @@ class Recorder:
         self._p_x: list[np.ndarray] = []
         self._p_w: list[np.ndarray] = []
 
-    def row(self, period: Period, summary: BeliefSummary, controller: Controller) -> None:
+    def row(self, period: Period, summary: BeliefSummary, controller: SearchController) -> None:
         """Record one period (its end time, the true tip, the belief it acted on, the
         command, the touch, and what acted)."""
         k, c, info = self.n, self._COL, period.info

@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from blindsearch.belief import BeliefSummary
-from blindsearch.control.controllers import NEEDS_MODEL, Controller
+from blindsearch.control.controllers import NEEDS_MODEL, Controller, Particles
 from blindsearch.control.percept import Percept
 from blindsearch.scene import AIR, Scene
 
@@ -376,8 +376,10 @@ class ReflexArbiter(Controller):
 
     It is itself a :class:`~blindsearch.control.controllers.Controller` with the inner
     controller's name, speed law and capabilities, so the loop runs either the same way.
-    ``mode`` is the acting reflex's name or the inner controller's mode. The inner
-    controller is not asked while a reflex acts (its strategy state stays where it was).
+    A reflex's direction goes at the speed law's speed; otherwise the inner controller's
+    velocity passes through untouched. ``mode`` is the acting reflex's name or the inner
+    controller's mode. The inner controller is not asked while a reflex acts (its
+    strategy state stays where it was).
 
     Parameters
     ----------
@@ -406,8 +408,10 @@ class ReflexArbiter(Controller):
         super().advance(dt)
         self.inner.advance(dt)
 
-    def direction(self, summary: BeliefSummary, heading: np.ndarray,
-                  belief: Any = None) -> np.ndarray:
+    def velocity(self, summary: BeliefSummary, heading: np.ndarray,
+                 belief: Particles | None = None) -> np.ndarray:
+        """The first active reflex's direction at the speed law's speed, else the inner
+        controller's own velocity (its direction and speed, untouched)."""
         x_hat = np.asarray(summary.x_hat, dtype=float)
         for r in self.reflexes:
             d = r.propose(self.t, x_hat)
@@ -415,12 +419,15 @@ class ReflexArbiter(Controller):
                 self.mode = r.name
                 self.last_weights = None
                 self.n_switches = self.inner.n_switches
-                return d
-        d = self.inner.direction(summary, heading, belief)
+                return self._at_speed(summary, d)
+        v = self.inner.velocity(summary, heading, belief)
         self.mode = self.inner.mode
         self.last_weights = self.inner.last_weights
         self.n_switches = self.inner.n_switches
-        return d
+        speed = float(np.linalg.norm(v))
+        if speed > 1e-12:  # a degenerate reflex direction keeps going the way this went
+            self._last_dir = v / speed
+        return v
 
     def observe(self, percept: Percept) -> None:
         if self.mode in self._seconds:  # the command of this period was the reflex's

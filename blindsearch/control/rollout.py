@@ -263,9 +263,9 @@ def run_rollouts(model: Any, controller: str, runs: int, out: str | Path, *,
             # under a temporary name and renames) still find each other.
             "model_relative": (os.path.relpath(Path(model).resolve(), out.resolve())
                                if isinstance(model, str | Path) else None),
-            "model_provenance": getattr(policy, "provenance", None),
-            "u_feature": getattr(policy, "u_feature", None),
-            "u_bounds": list(getattr(policy, "u_bounds", ())) or None,
+            "model_provenance": None if policy is None else policy.provenance,
+            "u_feature": None if policy is None else policy.u_feature,
+            "u_bounds": None if policy is None else list(policy.u_bounds),
             "runs": runs, "seed": seed, "workers": resolve_workers(workers), "arm": arm,
             "starts": starts, "start_region": start_region,
             "teleport": dict(teleport) if teleport else None, "episode": dict(episode or {}),

@@ -25,7 +25,7 @@ import numpy as np
 
 from blindsearch.belief import BeliefTracker
 from blindsearch.control.arm import Arm, StepInfo
-from blindsearch.control.controllers import Controller
+from blindsearch.control.controllers import SearchController
 from blindsearch.control.percept import Percept
 
 HEADINGS: tuple[str, ...] = ("measured", "command")
@@ -53,7 +53,7 @@ class Stepper:
         Reset to the start already.
     tracker : BeliefTracker
         The robot's belief.
-    controller : Controller
+    controller : SearchController
         Reset for the episode already.
     dt : float
         The control period (s).
@@ -65,7 +65,7 @@ class Stepper:
         Motion-noise standard deviation (m per belief step); None = the tracker's own.
     """
 
-    def __init__(self, arm: Arm, tracker: BeliefTracker, controller: Controller, dt: float,
+    def __init__(self, arm: Arm, tracker: BeliefTracker, controller: SearchController, dt: float,
                  belief_every: int = 2, heading: str = "measured",
                  filter_noise: float | None = None) -> None:
         if heading not in HEADINGS:
@@ -87,22 +87,35 @@ class Stepper:
         self._heading = np.zeros(3)
 
     def step(self) -> Period:
-        """Run one control period."""
-        c, clock, timing = self.controller, time.perf_counter, self.timing
-        fresh = self._info is not None and (self.n_belief == 0
-                                            or self._pending >= self.belief_every)
+        """Run one control period: the belief update when due, then :meth:`act`."""
+        fresh = self.belief_due()
         if fresh:
-            t0 = clock()
-            self.summary = self.tracker.step(self._odo, np.asarray(self._info.sensation,
-                                                                   dtype=float),
-                                             self.filter_noise)
-            timing["belief"] += clock() - t0
-            self._odo[:] = 0.0
-            self._pending = 0
-            self.n_belief += 1
+            self.update_belief()
+        return self.act(decide=fresh)
+
+    def belief_due(self) -> bool:
+        """A belief update is due before the next period (never before period 0)."""
+        return self._info is not None and (self.n_belief == 0
+                                           or self._pending >= self.belief_every)
+
+    def update_belief(self) -> None:
+        """Update the belief with the odometry since the last update and the latest touch."""
+        t0 = time.perf_counter()
+        self.summary = self.tracker.step(self._odo, np.asarray(self._info.sensation, dtype=float),
+                                         self.filter_noise)
+        self.timing["belief"] += time.perf_counter() - t0
+        self._odo[:] = 0.0
+        self._pending = 0
+        self.n_belief += 1
+
+    def act(self, decide: bool) -> Period:
+        """One period of motion: time passes, the controller decides (``decide``: a new
+        velocity from the current belief; else the last one is held), the arm moves, and
+        the controller observes what happened."""
+        c, clock, timing = self.controller, time.perf_counter, self.timing
         t0 = clock()
         c.advance(self.dt)
-        if fresh:
+        if decide:
             belief = (self.tracker.particles, self.tracker.weights) if c.wants_particles \
                 else None
             self._v = np.asarray(c.velocity(self.summary, self._heading, belief), dtype=float)
@@ -136,4 +149,9 @@ class Stepper:
         timing["controller"] += clock() - t0
         self.t = t_end
         self._info = info
-        return Period(t_start, t_end, info, v, sp, fresh)
+        return Period(t_start, t_end, info, v, sp, decide)
+
+    @property
+    def heading_estimate(self) -> np.ndarray:
+        """The direction-consistency reference the controller gets next (see ``heading``)."""
+        return self._heading.copy()

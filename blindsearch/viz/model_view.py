@@ -110,7 +110,7 @@ def model_data(model: Any, scene: Scene, u_levels: tuple[float, ...] = U_LEVELS,
                      np.asarray(pos.covariances),
                      _unit(np.asarray(gmm.means)[:, list(DIRECTION_DIMS)]), queries, levels,
                      W, M, str(model.u_feature), tuple(model.u_bounds),
-                     str(getattr(model, "scene_name", "")))
+                     str(model.scene_name))
 
 
 def direction_colors(directions: np.ndarray) -> np.ndarray:
