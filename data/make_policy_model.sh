@@ -1,6 +1,6 @@
 #!/bin/sh
 # Writes data/policy_model: the default pipeline's policy (synth -> belief -> fit, every
-# stage on its defaults, seed 0), used by tests/test_loop.py's teleport test. Run from the
+# stage on its defaults, seed 0), used by the closed-loop tests and benchmarks. Run from the
 # repository root after `pip install -e .`; about 10 minutes on 2 cores. model.json and
 # gmm.npz are the model; config.json is the fit command's resolved configuration.
 set -e
