@@ -8,6 +8,9 @@ One file per episode, ``episode_000000.csv`` / ``.mcap``, in a directory built a
   option), metres; a rigid body ``hand`` (quaternion) when the dataset has orientations,
   else a marker ``hand``; invalid frames as empty cells. The episode's metadata goes to
   the sidecar ``episode_000000.csv.meta.json``, which ``ingest`` reads back.
+* ``c3d``: one point ``hand`` in millimetres, Z-up by default (``up="y"``: Y-up),
+  invalid frames with residual -1; the metadata in the sidecar ``episode_000000.c3d.meta.json``
+  as for Motive; no orientation (C3D points have none);
 * ``mcap``: JSON ``foxglove.PoseInFrame`` on ``/hand/pose``, frame ``table``;
 * ``mcap-ros2``: ROS 2 ``geometry_msgs/msg/PoseStamped`` (CDR) on ``/hand/pose``.
   Both MCAP kinds carry the episode metadata in a ``blindsearch.episode`` metadata record.
@@ -27,7 +30,7 @@ from blindsearch.errors import BadInput
 from blindsearch.ingest.dataset import read_dataset
 from blindsearch.outputs import atomic_directory, to_jsonable
 
-FORMATS = ("motive-csv", "mcap", "mcap-ros2")
+FORMATS = ("motive-csv", "c3d", "mcap", "mcap-ros2")
 INTERNAL_META = ("episode_index", "length", "duration", "data_file", "row_group",
                  "source_file", "source_format", "source_channel")
 
@@ -46,7 +49,8 @@ def _episode_meta(row: dict[str, Any]) -> dict[str, Any]:
     return meta
 
 
-def export_dataset(dataset_path: str | Path, fmt: str, out_dir: str | Path, *, up: str = "y",
+def export_dataset(dataset_path: str | Path, fmt: str, out_dir: str | Path, *,
+                   up: str | None = None,
                    topic: str | None = None, body: str = "hand") -> list[Path]:
     """Write every episode of a dataset as one file of format ``fmt`` in ``out_dir``.
 
@@ -54,22 +58,23 @@ def export_dataset(dataset_path: str | Path, fmt: str, out_dir: str | Path, *, u
     ----------
     dataset_path : path
         The dataset directory.
-    fmt : {"motive-csv", "mcap", "mcap-ros2"}
+    fmt : {"motive-csv", "c3d", "mcap", "mcap-ros2"}
         Output format (see the module docstring).
     out_dir : path
         Output directory (created atomically).
-    up : {"y", "z"}
-        Motive CSV only: the up axis written.
+    up : {"y", "z"}, optional
+        Motive CSV and C3D: the up axis written (default: y for Motive, z for C3D).
     topic : str, optional
         MCAP only: the topic (default ``/hand/pose``).
     body : str
-        Motive CSV only: the rigid body / marker name.
+        Motive CSV and C3D: the rigid body / marker / point name.
 
     Returns
     -------
     list of Path
         The episode files written, in episode order.
     """
+    from blindsearch.ingest.c3d_io import write_c3d
     from blindsearch.ingest.files import SIDECAR_SUFFIX, _check_out
     from blindsearch.ingest.mcap_io import DEFAULT_TOPIC, write_mcap
     from blindsearch.ingest.motive import write_motive_csv
@@ -77,6 +82,8 @@ def export_dataset(dataset_path: str | Path, fmt: str, out_dir: str | Path, *, u
     if fmt not in FORMATS:
         raise BadInput(f"unknown format {fmt!r} (use {', '.join(FORMATS)})",
                        where="option --format")
+    if up is None:
+        up = "z" if fmt == "c3d" else "y"
     if up not in ("y", "z"):
         raise BadInput(f"unknown up axis {up!r} (use y or z)", where="option --up")
     ds = read_dataset(dataset_path)
@@ -89,10 +96,14 @@ def export_dataset(dataset_path: str | Path, fmt: str, out_dir: str | Path, *, u
             row = ds.meta(i)
             meta = _episode_meta(row)
             start = float(meta.get("start_time", 0.0) or 0.0)
-            if fmt == "motive-csv":
-                name = f"episode_{i:06d}.csv"
-                write_motive_csv(tmp / name, frames, ds.fps, body=body, up=up,
-                                 start_time=start, take_name=f"episode {i}")
+            if fmt in ("motive-csv", "c3d"):
+                if fmt == "motive-csv":
+                    name = f"episode_{i:06d}.csv"
+                    write_motive_csv(tmp / name, frames, ds.fps, body=body, up=up,
+                                     start_time=start, take_name=f"episode {i}")
+                else:
+                    name = f"episode_{i:06d}.c3d"
+                    write_c3d(tmp / name, frames, ds.fps, body=body, up=up, start_time=start)
                 (tmp / (name + SIDECAR_SUFFIX)).write_text(
                     json.dumps(to_jsonable(meta), indent=2) + "\n")
             else:

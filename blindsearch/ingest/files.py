@@ -4,10 +4,11 @@ Each input file becomes one episode. For each file, in order:
 
 1. read it by its format: ``.csv`` whose first line starts with ``Format Version`` is a
    Motive export, any other ``.csv`` / ``.parquet`` a plain (t, x, y, z) table, ``.mcap``
-   an MCAP recording (:mod:`~blindsearch.ingest.motive`, :mod:`~blindsearch.ingest.table`,
-   :mod:`~blindsearch.ingest.mcap_io`);
-2. make the capture frame Z-up (``up``: Motive exports default to ``"y"``, the others to
-   ``"z"``);
+   an MCAP recording, ``.c3d`` a C3D file (:mod:`~blindsearch.ingest.motive`,
+   :mod:`~blindsearch.ingest.table`, :mod:`~blindsearch.ingest.mcap_io`,
+   :mod:`~blindsearch.ingest.c3d_io`);
+2. make the capture frame Z-up (``up``: Motive exports default to ``"y"``, C3D files to
+   what their ``POINT:Y_SCREEN`` says, the others to ``"z"``);
 3. apply the calibration transform (capture frame -> table frame), when given;
 4. put it on the dataset's grid of ``fps`` Hz and fill gaps up to ``max_gap`` s
    (:func:`~blindsearch.ingest.track.regularise`).
@@ -56,10 +57,13 @@ COLUMN_DOCS = {
 
 
 def detect_format(path: Path) -> str:
-    """``"motive-csv"``, ``"csv"``, ``"parquet"`` or ``"mcap"``, from the name and first bytes."""
+    """``"motive-csv"``, ``"csv"``, ``"parquet"``, ``"mcap"`` or ``"c3d"``, from the name and
+    first bytes."""
     suffix = path.suffix.lower()
     if suffix == ".mcap":
         return "mcap"
+    if suffix == ".c3d":
+        return "c3d"
     if suffix == ".parquet":
         return "parquet"
     if suffix == ".csv":
@@ -71,8 +75,8 @@ def detect_format(path: Path) -> str:
         except IsADirectoryError:
             raise BadInput("is a directory, expected a recording", path) from None
         return "motive-csv" if head.lstrip().startswith("Format Version") else "csv"
-    raise BadInput(f"unknown file type {suffix or '(none)'!r} (expected .csv, .parquet or "
-                   ".mcap)", path)
+    raise BadInput(f"unknown file type {suffix or '(none)'!r} (expected .csv, .parquet, "
+                   ".mcap or .c3d)", path)
 
 
 def read_recording(path: str | Path, body: str | None = None, topic: str | None = None,
@@ -84,6 +88,10 @@ def read_recording(path: str | Path, body: str | None = None, topic: str | None 
         from blindsearch.ingest.motive import read_motive_csv
 
         return read_motive_csv(path, body=body, up=up or "y")
+    if fmt == "c3d":
+        from blindsearch.ingest.c3d_io import read_c3d
+
+        return read_c3d(path, body=body, up=up)
     if fmt == "mcap":
         from blindsearch.ingest.mcap_io import read_mcap
 
@@ -143,7 +151,7 @@ def ingest_files(paths: Sequence[str | Path], out: str | Path,
     Parameters
     ----------
     paths : sequence of path
-        Motive CSV, plain CSV / Parquet, or MCAP files (see the module docstring).
+        Motive CSV, plain CSV / Parquet, MCAP or C3D files (see the module docstring).
     out : path
         The dataset directory. An existing one is replaced (atomically); any other
         existing non-empty directory or file is refused.
@@ -152,13 +160,14 @@ def ingest_files(paths: Sequence[str | Path], out: str | Path,
     transform : RigidTransform or path, optional
         Capture frame -> table frame (TOML sidecar, see :mod:`~blindsearch.ingest.transform`).
     body, topic : str, optional
-        Motive body / MCAP topic to read (defaults: the only one).
+        Motive body, C3D point or segment / MCAP topic to read (defaults: the only one).
     fps : float, optional
         Dataset frame rate. Default: the recordings' own rate, when they all agree.
     max_gap : float
         Longest gap (s) filled by interpolation; 0 fills none.
     up : {"y", "z"}, optional
-        Up axis of the capture frame (default: "y" for Motive exports, "z" otherwise).
+        Up axis of the capture frame (default: "y" for Motive exports, the file's own for
+        C3D, "z" otherwise).
     subject, trial, start_region : optional
         Episode metadata for every file (``trial`` is that of the first file, counting up).
     grid_tol : float
