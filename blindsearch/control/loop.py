@@ -95,8 +95,10 @@ class EpisodeResult:
     particles: dict[str, np.ndarray] | None = field(default=None, repr=False)
 
 
-def _resolve_start(scene: Scene, start: Any, rng: np.random.Generator
-                   ) -> tuple[np.ndarray, StartRegion | None]:
+def resolve_start(scene: Scene, start: Any, rng: np.random.Generator
+                  ) -> tuple[np.ndarray, StartRegion | None]:
+    """The true start: a point as given, or drawn from a start region (by name); and the
+    region (None for a point)."""
     if isinstance(start, str):
         start = scene.start_region(start)
     if isinstance(start, StartRegion):
@@ -107,8 +109,9 @@ def _resolve_start(scene: Scene, start: Any, rng: np.random.Generator
     return p, None
 
 
-def _resolve_init(init: Any, start: np.ndarray, region: StartRegion | None, n: int,
-                  rng: np.random.Generator) -> Any:
+def resolve_init(init: Any, start: np.ndarray, region: StartRegion | None, n: int,
+                 rng: np.random.Generator) -> Any:
+    """The tracker's ``init`` for an initial belief named as in :func:`run_episode`."""
     if init is None:
         init = "region" if region is not None else "workspace"
     if isinstance(init, str):
@@ -195,12 +198,12 @@ def run_episode(controller: SearchController, scene: Scene, start: Any, rng: np.
     EpisodeResult
     """
     r_start, r_filter, r_ctrl, r_arm = rng.spawn(4)
-    start_pos, region = _resolve_start(scene, start, r_start)
+    start_pos, region = resolve_start(scene, start, r_start)
     dt = 1.0 / control_rate
     arm_obj = make_arm(arm, scene, control_rate, rng=r_arm, **(arm_params or {}))
     arm_obj.reset(start_pos)
     if tracker is None:
-        init_obj = _resolve_init(init, start_pos, region, n_particles, r_start)
+        init_obj = resolve_init(init, start_pos, region, n_particles, r_start)
         tracker = make_tracker(scene, n_particles, r_filter, init_obj, belief_every,
                                control_rate, uniform_rate, **(tracker_params or {}))
     controller.reset(r_ctrl)

@@ -50,20 +50,19 @@ from gymnasium import spaces
 from blindsearch.belief import BeliefSummary
 from blindsearch.control.arm import make_arm
 from blindsearch.control.controllers import Controller, Particles, SpeedLaw
-from blindsearch.control.loop import Teleport, _resolve_init, _resolve_start, make_tracker
+from blindsearch.control.loop import Teleport, make_tracker, resolve_init, resolve_start
 from blindsearch.control.reflexes import ReflexArbiter, make_reflexes
 from blindsearch.control.stepper import Stepper
 from blindsearch.scene import Scene
 
 
 class _Agent(Controller):
-    """The agent's action as a controller: the velocity it was given, clipped in norm."""
+    """The agent's action as a controller: the velocity the environment was given."""
 
     name = "agent"
 
-    def __init__(self, scene: Scene, max_speed: float) -> None:
+    def __init__(self, scene: Scene) -> None:
         super().__init__(scene, SpeedLaw())
-        self.max_speed = float(max_speed)
         self.action = np.zeros(3)
 
     def velocity(self, summary: BeliefSummary, heading: np.ndarray,
@@ -134,7 +133,7 @@ class TableSearchEnv(gym.Env):
         self.max_speed = float(max_speed)
         self.goal_reward, self.time_penalty = float(goal_reward), float(time_penalty)
         self._arm = make_arm(arm, self.scene, self.control_rate)
-        self._agent = _Agent(self.scene, max_speed)
+        self._agent = _Agent(self.scene)
         layer = make_reflexes(self.reflex_spec, self.scene)
         self.controller: Controller = ReflexArbiter(self._agent, layer) if layer \
             else self._agent
@@ -148,7 +147,6 @@ class TableSearchEnv(gym.Env):
         })
         self.action_space = spaces.Box(-self.max_speed, self.max_speed, (3,), np.float64)
         self.stepper: Stepper | None = None
-        self._seed_seq: np.random.SeedSequence | None = None
 
     # ------------------------------------------------------------------ episode
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -159,11 +157,11 @@ class TableSearchEnv(gym.Env):
         where = self.start if self.start is not None else (
             self.start_region or self.scene.start_regions[
                 int(r_start.integers(len(self.scene.start_regions)))].name)
-        start_pos, region = _resolve_start(self.scene, where, r_start)
+        start_pos, region = resolve_start(self.scene, where, r_start)
         if self.arm_name == "point":  # the probe's odometry noise stream (unused by default)
             self._arm = make_arm("point", self.scene, self.control_rate, rng=r_arm)
         self._arm.reset(start_pos)
-        init = _resolve_init(self.init, start_pos, region, self.n_particles, r_start)
+        init = resolve_init(self.init, start_pos, region, self.n_particles, r_start)
         tracker = make_tracker(self.scene, self.n_particles, r_filter, init, self.belief_every,
                                self.control_rate)
         self.controller.reset(np.random.default_rng(0))  # the agent draws nothing
@@ -176,7 +174,6 @@ class TableSearchEnv(gym.Env):
         period = self.stepper.act(decide=False)
         self._odo += period.info.odometry
         self.stepper.update_belief()
-        self._start, self._region = start_pos, region
         return self._observe(period), self._info(period)
 
     def controller_rng(self) -> np.random.Generator:
@@ -207,7 +204,7 @@ class TableSearchEnv(gym.Env):
         if not touched:
             st.update_belief()
         reward = (self.goal_reward if touched else 0.0) - self.time_penalty * (
-            period.t1 - period.t0) * (k + 1)
+            k + 1) / self.control_rate
         truncated = not touched and st.t >= self.time_budget - 1e-9
         return self._observe(period), reward, touched, truncated, self._info(period)
 
