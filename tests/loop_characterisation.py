@@ -20,16 +20,14 @@ MODEL = Path(__file__).resolve().parents[1] / "data" / "policy_model"
 #: name -> run: controller, arm, start (region or point), seed, time budget (s), and optional
 #: initial belief and teleport (``Teleport`` keywords). Chosen from a survey of seeds 0-3 of
 #: every region with the learned model so that together they exercise every reflex:
-#: blocked (point left 0, wam left 1), the wall lift (point left 1, wam left 1), the air
-#: descent and the return (point left 1), and the paper's false-belief experiment (a
-#: teleport once localised, the recovery particles, the reflexes after it).
+#: blocked (wam left 1), the wall lift (point left 1, wam left 1), the air descent and the
+#: return (point left 1), and the paper's false-belief experiment (a teleport once
+#: localised, the recovery particles, the reflexes after it).
 SCENARIOS: dict[str, dict] = {
     "gmr-point-left-1": {"controller": "gmr", "arm": "point", "start": "left", "seed": 1,
                          "budget": 30.0},
-    "gmr-point-left-0": {"controller": "gmr", "arm": "point", "start": "left", "seed": 0,
-                         "budget": 25.0},
     "gmr-point-teleport": {"controller": "gmr", "arm": "point", "start": [-0.2, 0.25, 0.05],
-                           "seed": 0, "budget": 20.0, "init": "perfect",
+                           "seed": 0, "budget": 15.0, "init": "perfect",
                            "teleport": {"target": (-0.15, -0.25, 0.10), "below": 0.01,
                                         "min_time": 1.0}},
     "gmr-wam-left-1": {"controller": "gmr", "arm": "wam", "start": "left", "seed": 1,

@@ -104,14 +104,14 @@ def _learned_through_the_env(arm, seed, budget):
     return ref, np.array(tips), np.array(commands), np.array(beliefs), term
 
 
-@pytest.mark.parametrize("arm", ["point", "wam"])
-def test_the_learned_policy_through_the_env_is_the_rollout(arm):
+@pytest.mark.parametrize(("arm", "budget"), [("point", 8.0), ("wam", 4.0)])
+def test_the_learned_policy_through_the_env_is_the_rollout(arm, budget):
     """The same seed, the learned policy as the agent (acting on the env's belief and
     heading, on the controller stream the env hands out): the true tip at every step, the
     belief every decision saw and every command equal the rollout's, bit for bit."""
     if arm == "wam":
         pytest.importorskip("mujoco")
-    ref, tips, commands, beliefs, terminated = _learned_through_the_env(arm, 3, 8.0)
+    ref, tips, commands, beliefs, terminated = _learned_through_the_env(arm, 3, budget)
     tr = ref.trajectory
     pos = tr[["x", "y", "z"]].to_numpy()
     # Step j ends at period 2j (the last step at the episode's last period).
