@@ -34,10 +34,11 @@ SCENARIOS: dict[str, dict] = {
                        "budget": 20.0},
 }
 
-#: Trajectory columns compared bit for bit.
+#: Trajectory columns compared bit for bit (and the mode and the policy's weights).
 COLUMNS = ("t", "x", "y", "z", "bx", "by", "bz", "U", "H_lower", "sigma_max", "u_scaled",
            "n_modes", "ess", "vx", "vy", "vz", "speed", "contact_force", "n_switches",
-           "q0", "q1", "q2", "q3", "q4", "q5", "q6")
+           "q0", "q1", "q2", "q3", "q4", "q5", "q6", "resampled", "reinit", "goal_touched",
+           "teleported")
 #: Reflex activation counts, under the names of the summary before the reflex layer.
 COUNTS = ("n_blocked", "n_lifts", "n_wall_lifts", "n_descents", "n_returns")
 
@@ -69,6 +70,9 @@ def run(name: str) -> dict[str, np.ndarray]:
                     arm=s["arm"], init=s.get("init"), time_budget=s["budget"])
     out = {f"{name}/{col}": r.trajectory[col].to_numpy(dtype=float) for col in COLUMNS}
     out[f"{name}/mode"] = r.trajectory["mode"].to_numpy(dtype=str)
+    weights = list(r.trajectory["mode_weights"])
+    out[f"{name}/weights"] = np.concatenate([np.asarray(w, np.float32) for w in weights])
+    out[f"{name}/weights_len"] = np.array([len(w) for w in weights])
     out[f"{name}/counts"] = np.array([counts(r.summary)[k] for k in COUNTS])
     out[f"{name}/reached"] = np.array(bool(r.reached))
     return out

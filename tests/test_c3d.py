@@ -34,12 +34,14 @@ def _episode(n: int, seed: int, invalid: slice | list | None = None) -> pd.DataF
                          "valid": valid})
 
 
-def _write_points(path, labels, xyz, residual, units="mm  ", y_screen=None, rate=FPS):
+def _write_points(path, labels, xyz, residual, units="mm  ", y_screen=None, rate=FPS,
+                  scale=-1.0, start_frame=None):
     """A C3D file written directly with the c3d package (as another lab's software would):
-    ``xyz`` (frames, points, 3) in ``units``, ``residual`` (frames, points)."""
+    ``xyz`` (frames, points, 3) in ``units``, ``residual`` (frames, points); ``scale`` > 0
+    stores scaled integers."""
     import c3d
 
-    w = c3d.Writer(point_rate=rate, point_units=units)
+    w = c3d.Writer(point_rate=rate, point_units=units, point_scale=scale)
     w.set_point_labels(labels)
     empty = np.zeros((0, 0), np.float32)
     frames = []
@@ -51,6 +53,8 @@ def _write_points(path, labels, xyz, residual, units="mm  ", y_screen=None, rate
     w.add_frames(frames)
     if y_screen:
         w.set_screen_axis("+X", y_screen)
+    if start_frame is not None:
+        w.set_start_frame(start_frame)
     with warnings.catch_warnings(), open(path, "wb") as fh:
         warnings.simplefilter("ignore")
         w.write(fh)
@@ -93,6 +97,42 @@ def test_units_from_the_file(tmp_path, units, scale):
     bad = _write_points(tmp_path / "in.c3d", ["hand"], xyz, np.zeros((2, 1)), "in  ")
     with pytest.raises(BadInput, match="POINT:UNITS"):
         read_c3d(bad)
+
+
+def test_scaled_integers_rates_and_start_times(tmp_path):
+    """Integer data (POINT:SCALE 0.1 mm) reads as the float data would; a 59.94 Hz rate (a
+    float32 in the file) reads back as 59.94; a first frame past 65535 (two 16-bit words)
+    gives the file's frames and no more; an export's start time, even a Unix stamp, comes
+    back exactly."""
+    xyz = np.array([[[100.0, -50.0, 20.0]], [[101.0, -50.0, 20.0]], [[102.5, -50.0, 20.0]]])
+    res = np.zeros((3, 1))
+    ints = read_c3d(_write_points(tmp_path / "i.c3d", ["hand"], xyz, res, scale=0.1))
+    np.testing.assert_allclose(ints.frames[["x", "y", "z"]].to_numpy(), xyz[:, 0] / 1e3,
+                               atol=1e-7)
+    ntsc = read_c3d(_write_points(tmp_path / "r.c3d", ["hand"], xyz, res, rate=59.94))
+    assert ntsc.fps == 59.94
+    late = read_c3d(_write_points(tmp_path / "s.c3d", ["hand"], xyz, res, rate=120.0,
+                                  start_frame=70000))
+    assert len(late.frames) == 3 and late.frames["valid"].all()
+    assert late.start_time > 65535 / 120.0
+    for start in (12.34, 1733000000.123456):
+        path = write_c3d(tmp_path / "e.c3d", _episode(20, 2), FPS, start_time=start)
+        assert read_c3d(path).start_time == start
+
+
+def test_labels_continue_past_255_points():
+    """POINT:LABELS holds 255 labels at most; LABELS2, LABELS3, ... continue it."""
+    from types import SimpleNamespace
+
+    from blindsearch.ingest.c3d_io import _labels
+
+    params = {"POINT:LABELS": [f"m{i}" for i in range(255)],
+              "POINT:LABELS2": [f"m{i}" for i in range(255, 510)],
+              "POINT:LABELS3": ["last  "]}
+    reader = SimpleNamespace(get=lambda k: SimpleNamespace(string_array=params[k])
+                             if k in params else None)
+    labels = _labels(reader)
+    assert len(labels) == 511 and labels[255] == "m255" and labels[-1] == "last"
 
 
 def test_occlusions_are_invalid_and_follow_the_gap_policy(tmp_path):
@@ -148,6 +188,10 @@ def test_the_files_up_axis(tmp_path):
     np.testing.assert_allclose(p, [0.1, 0.3, 0.2], atol=1e-9)  # Y up -> Z up, right-handed
     q = read_c3d(path, up="z").frames[["x", "y", "z"]].to_numpy()[0]
     np.testing.assert_allclose(q, [0.1, 0.2, -0.3], atol=1e-9)
+    odd = _write_points(tmp_path / "x.c3d", ["hand"], xyz, np.zeros((1, 1)), y_screen="-Y")
+    with pytest.raises(BadInput, match="POINT:Y_SCREEN"):
+        read_c3d(odd)
+    assert read_c3d(odd, up="z").frames["valid"].all()
 
 
 def test_damaged_files_fail_cleanly(tmp_path, capsys):

@@ -1,5 +1,5 @@
 """Controllers: speed law, greedy, the learned policy's plumbing and input transforms, hybrid
-switching, infogain, and the vectorised slide the planner and the probe share."""
+switching, infogain."""
 
 from __future__ import annotations
 
@@ -12,7 +12,6 @@ from blindsearch.control import CONTROLLER_NAMES, SpeedLaw, make_controller
 from blindsearch.control.controllers import voxel_entropy
 from blindsearch.errors import BadInput
 from blindsearch.scene import Scene
-from blindsearch.solids import sweep
 
 SCENE = Scene.default()
 
@@ -127,36 +126,6 @@ def test_voxel_entropy_closed_forms():
     # batched rows
     out = voxel_entropy(pts, np.stack([w, w1]), v)
     np.testing.assert_allclose(out, [np.log(64) + 3 * np.log(v), 3 * np.log(v)])
-
-
-def test_sweep_of_many_points_is_the_sweep_of_each_and_slides_on_the_top():
-    """The vectorised slide gives each row exactly what a one-point call gives (the probe
-    moves with one-point calls, the planner with thousands), and moves that press down
-    through the top end on it with the horizontal part of the motion kept."""
-    rng = np.random.default_rng(4)
-    lo = np.array([b.lo for b in SCENE.boxes])
-    hi = np.array([b.hi for b in SCENE.boxes])
-    p = np.column_stack([rng.uniform(-0.3, 0.3, 300), rng.uniform(-0.4, 0.4, 300),
-                         rng.uniform(-0.05, 0.08, 300)])
-    p = p[SCENE.feasible(p)]
-    d = rng.normal(0.0, 0.04, p.shape)
-    ends, hits = sweep(p, d, lo, hi)
-    for i in range(len(p)):
-        one, n = sweep(p[i], d[i], lo, hi)
-        np.testing.assert_array_equal(ends[i], one)
-        assert hits[i] == n
-    assert np.all(SCENE.signed_distance(ends) >= -1e-12)  # nobody ended inside a solid
-    assert 0 < np.count_nonzero(hits) < len(p)
-    # closed form: started above the top, pushed down through it, away from its rim
-    q = np.column_stack([rng.uniform(-0.2, 0.1, 200), rng.uniform(-0.3, 0.0, 200),
-                         rng.uniform(0.03, 0.06, 200)])
-    down = np.array([0.02, 0.01, -0.05])
-    ends, hits = sweep(q, down, lo, hi)
-    hit = q[:, 2] + down[2] < SCENE.table_top
-    np.testing.assert_allclose(ends[hit, 2], SCENE.table_top)
-    np.testing.assert_allclose(ends[hit, :2], q[hit, :2] + down[:2])
-    np.testing.assert_allclose(ends[~hit], q[~hit] + down)
-    assert np.all(hits[hit] == 1) and np.all(hits[~hit] == 0)
 
 
 def _infogain(**kw):

@@ -182,6 +182,14 @@ def test_reflexes_override_the_agent_and_teleports_fire():
     np.testing.assert_allclose(info["tip"], target, atol=1e-9)
     assert np.linalg.norm(obs["odometry"]) < 1e-9  # the jump is not odometry
     assert np.linalg.norm(info["x_hat"] - info["tip"]) > 0.3  # nor in the belief
+    # on the last period of a step (the second of two): info has the tip after the jump
+    late = TableSearchEnv(arm="point", start=[-0.2, 0.2, 0.1], init="perfect",
+                          n_particles=200, time_budget=1.0,
+                          teleport={"target": target, "at_time": 0.025})
+    late.reset(seed=2)
+    obs, r, term, trunc, info = late.step(np.zeros(3))
+    assert info["teleported"] and info["time"] == pytest.approx(0.03)
+    np.testing.assert_allclose(info["tip"], target, atol=1e-9)
 
 
 def test_belief_observation_is_the_envs_own_belief():

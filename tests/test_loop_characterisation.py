@@ -60,7 +60,7 @@ def test_learned_controller_trajectories_are_bit_identical_to_the_pinned_commit(
     old = np.load(old_npz)
     assert Path(str(old["package"])).is_relative_to(old_tree)  # it ran the pinned code
     for name in lc.SCENARIOS:
-        for col in (*lc.COLUMNS, "mode", "counts", "reached"):
+        for col in (*lc.COLUMNS, "mode", "weights", "weights_len", "counts", "reached"):
             key = f"{name}/{col}"
             a, b = old[key], new[key]
             assert a.shape == b.shape, f"{key}: {a.shape} periods before, {b.shape} now"
@@ -71,6 +71,8 @@ def test_learned_controller_trajectories_are_bit_identical_to_the_pinned_commit(
                     if a.ndim else 0
                 pytest.fail(f"{key} differs from {PINNED}, first at period {first}: "
                             f"{a.flat[first]!r} before, {b.flat[first]!r} now")
-    # The scenarios exercise every reflex (else the comparison would not cover it).
+    # The scenarios exercise every reflex (else the comparison would not cover it): blocked,
+    # lifts (from a side face), descents, returns; and the teleport fired.
     counts = np.sum([old[f"{n}/counts"] for n in lc.SCENARIOS], axis=0)
-    assert np.all(counts[[0, 1, 3, 4]] > 0), dict(zip(lc.COUNTS, counts, strict=True))
+    assert np.all(counts > 0), dict(zip(lc.COUNTS, counts, strict=True))
+    assert old["gmr-point-teleport/teleported"].sum() == 1

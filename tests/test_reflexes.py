@@ -377,6 +377,11 @@ def test_reflex_configs_rebuild_the_same_set_and_the_cli_maps_onto_them():
         {"name": n} for n in REFLEXES if n != "lift"]
     with pytest.raises(BadInput, match="unknown reflex"):
         reflexes_from_args(parse("--reflexes", "lift,hover"), "gmr")
+    # a setting for a reflex the controller does not run is an error, not ignored
+    for argv in (("--blocked-after", "2"), ("--fallback-at-centre",), ("--lift-hold", "3")):
+        with pytest.raises(BadInput, match="runs without it"):
+            reflexes_from_args(parse(*argv), "greedy")
+    assert reflexes_from_args(parse("--blocked-after", "0"), "greedy") == []
 
 
 def test_rollout_records_the_reflexes_in_its_config_and_summaries(tmp_path):

@@ -72,6 +72,9 @@ class Arm(Protocol):
     def command(self, v_cmd: np.ndarray) -> StepInfo:
         """Run one control period with commanded fingertip velocity ``v_cmd`` (m/s)."""
 
+    def tip_position(self) -> np.ndarray:
+        """The true fingertip centre now (m, table frame)."""
+
 
 def make_arm(arm: str | Arm, scene: Scene, control_rate: float = 100.0,
              rng: np.random.Generator | None = None, **params: Any) -> Arm:

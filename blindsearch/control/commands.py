@@ -91,6 +91,13 @@ def reflexes_from_args(args: argparse.Namespace, controller: str) -> list[dict]:
     off = {"lift": args.lift_after == 0 and args.wall_after == 0,
            "blocked": args.blocked_after == 0, "descend": args.air_after == 0,
            "return": args.no_return}
+    for n, values in settings.items():  # a setting for a reflex that will not run
+        # (a 0 switches the reflex off, which it is already)
+        given = [k for k, v in values.items()
+                 if v is not None and (isinstance(v, bool) or v != 0)]
+        if given and n not in names:
+            raise BadInput(f"a setting of the '{n}' reflex is given ({', '.join(given)}) but "
+                           f"{controller} runs without it: add it to --reflexes (or 'all')")
     return [{"name": n, **{k: v for k, v in settings[n].items() if v is not None}}
             for n in names if not off[n]]
 

@@ -118,10 +118,11 @@ def _check(**values: float) -> None:
 class Reflex:
     """One safety behaviour (see the module docstring).
 
-    ``observe(t, percept)`` runs every control period (the detector and its timer);
-    ``propose(t, x_hat)`` runs when the arbiter asks for a direction and returns the
-    direction while the reflex is active, else None; ``stats()`` gives its counters.
-    ``t`` is the arbiter's clock: the end of the current period.
+    ``observe(percept)`` runs every control period (the detector and its timer, on the
+    percept's clock ``t``, the end of the period); ``propose(t, x_hat)`` runs when the
+    arbiter asks for a direction (``t`` the arbiter's clock: the end of the coming period)
+    and returns the direction while the reflex is active, else None; ``stats()`` gives its
+    counters.
     """
 
     name = "reflex"
@@ -134,7 +135,7 @@ class Reflex:
         """Forget timers, hysteresis and counters (a new episode)."""
         self.activations = 0
 
-    def observe(self, t: float, p: Percept) -> None:
+    def observe(self, p: Percept) -> None:
         """Update the detector and timer from one period's percept."""
 
     def propose(self, t: float, x_hat: np.ndarray) -> np.ndarray | None:
@@ -178,20 +179,20 @@ class Lift(Reflex):
         self._until = -np.inf
         self._dir = np.array(_UP)
 
-    def observe(self, t: float, p: Percept) -> None:
+    def observe(self, p: Percept) -> None:
         pressed = pressed_sideways(p.command, p.measured_speed, p.contact_force,
                                    speed=p.speed)
         self._pressed_for = self._pressed_for + p.dt if pressed else 0.0
-        if 0 < self.pressed_after <= self._pressed_for and t >= self._until:
-            self._until = t + self.hold
+        if 0 < self.pressed_after <= self._pressed_for and p.t >= self._until:
+            self._until = p.t + self.hold
             self._dir = np.array(_UP)
             self.activations += 1
         normal = against_wall(p.contact_force_vector)
         self._wall_for = self._wall_for + p.dt if normal is not None else 0.0
         if (normal is not None and 0 < self.wall_after <= self._wall_for
-                and t >= self._until):
+                and p.t >= self._until):
             d = np.array([-self.over_rim * normal[0], -self.over_rim * normal[1], 1.0])
-            self._until = t + self.hold
+            self._until = p.t + self.hold
             self._dir = d / np.linalg.norm(d)
             self.activations += 1
             self.wall_lifts += 1
@@ -232,11 +233,11 @@ class Blocked(Reflex):
         self._for = 0.0
         self._until = -np.inf
 
-    def observe(self, t: float, p: Percept) -> None:
+    def observe(self, p: Percept) -> None:
         held = held_back(p.speed, p.measured_speed, p.contact_force)
         self._for = self._for + p.dt if held else 0.0
-        if self._for >= self.after and t >= self._until:
-            self._until = t + self.hold
+        if self._for >= self.after and p.t >= self._until:
+            self._until = p.t + self.hold
             self.activations += 1
 
     def propose(self, t: float, x_hat: np.ndarray) -> np.ndarray | None:
@@ -267,7 +268,7 @@ class Descend(Reflex):
         self._for = 0.0
         self._on = False
 
-    def observe(self, t: float, p: Percept) -> None:
+    def observe(self, p: Percept) -> None:
         nothing = p.sensation[AIR] > 0.5 and p.contact_force < 1e-6
         self._for = self._for + p.dt if nothing else 0.0
 
@@ -334,7 +335,6 @@ DEFAULT_REFLEXES: tuple[str, ...] = tuple(REFLEXES)
 """The set the learned controllers run with by default (every reflex, default settings)."""
 
 
-
 def default_reflexes(controller: str) -> tuple[str, ...]:
     """The reflex names a controller runs with when none are asked for: every reflex for
     the learned controllers (``gmr``, ``gmr-plain``, ``hybrid``), none for the baselines
@@ -378,8 +378,9 @@ class ReflexArbiter(Controller):
     controller's name, speed law and capabilities, so the loop runs either the same way.
     A reflex's direction goes at the speed law's speed; otherwise the inner controller's
     velocity passes through untouched. ``mode`` is the acting reflex's name or the inner
-    controller's mode. The inner controller is not asked while a reflex acts (its
-    strategy state stays where it was).
+    controller's mode. The inner controller is not asked while a reflex acts: its strategy
+    state stays where it was (the learned policy's followed mode; the hybrid's hand-over
+    is decided when the reflex has finished).
 
     Parameters
     ----------
@@ -420,20 +421,21 @@ class ReflexArbiter(Controller):
                 self.last_weights = None
                 self.n_switches = self.inner.n_switches
                 return self._at_speed(summary, d)
+        # One "keep going the way we went" for the layer and its controller: a degenerate
+        # direction of either falls back on the last direction of either.
+        self.inner._last_dir = self._last_dir
         v = self.inner.velocity(summary, heading, belief)
+        self._last_dir = self.inner._last_dir
         self.mode = self.inner.mode
         self.last_weights = self.inner.last_weights
         self.n_switches = self.inner.n_switches
-        speed = float(np.linalg.norm(v))
-        if speed > 1e-12:  # a degenerate reflex direction keeps going the way this went
-            self._last_dir = v / speed
         return v
 
     def observe(self, percept: Percept) -> None:
         if self.mode in self._seconds:  # the command of this period was the reflex's
             self._seconds[self.mode] += percept.dt
         for r in self.reflexes:
-            r.observe(self.t, percept)
+            r.observe(percept)
         self.inner.observe(percept)
 
     def u_scaled(self, summary: BeliefSummary) -> float:

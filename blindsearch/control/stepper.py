@@ -83,7 +83,7 @@ class Stepper:
         self._odo = np.zeros(3)  # odometry since the last belief update
         self._pending = 0  # periods since the last belief update
         self._v = np.zeros(3)
-        self._last_dir = np.zeros(3)
+        self._last_cmd_dir = np.zeros(3)
         self._heading = np.zeros(3)
 
     def step(self) -> Period:
@@ -123,7 +123,7 @@ class Stepper:
         v = self._v
         sp = float(np.linalg.norm(v))
         if sp > 1e-12:
-            self._last_dir = v / sp
+            self._last_cmd_dir = v / sp
 
         t0 = clock()
         info = self.arm.command(v)
@@ -137,7 +137,7 @@ class Stepper:
         if self.heading == "measured" and on > 0.2 * max(sp, 1e-3) * self.dt:
             self._heading = odo / on
         else:
-            self._heading = self._last_dir.copy()
+            self._heading = self._last_cmd_dir.copy()
         t_start, t_end = self.t, self.t + self.dt
         t0 = clock()
         c.observe(Percept(t=t_end, dt=self.dt, command=v, speed=sp, odometry=odo,

@@ -24,7 +24,6 @@ ENV_ID = "blindsearch/TableSearch-v0"
 """The registered id of :class:`TableSearchEnv`."""
 
 if ENV_ID not in gym.registry:
-    gym.register(id=ENV_ID, entry_point="blindsearch.env.table_search:TableSearchEnv",
-                 disable_env_checker=False)
+    gym.register(id=ENV_ID, entry_point="blindsearch.env.table_search:TableSearchEnv")
 
 __all__ = ["ENV_ID", "BeliefObservation", "TableSearchEnv"]

@@ -11,8 +11,8 @@ Observation (what a blind searcher has), a ``Dict``:
 
 * ``sensation`` (4,): touch over (corner, edge, surface, air) at the end of the step;
 * ``odometry`` (3,): the tip's measured displacement over the step (m; J(q) q̇ on the WAM);
-* ``contact_force`` (1,): the contact force magnitude at the end of the step (N, clipped
-  at 100 N, ten times the WAM controller's limit).
+* ``contact_force`` (1,): the contact force magnitude over the step's last control
+  period (N, clipped at 100 N, ten times the WAM controller's limit).
 
 :class:`BeliefObservation` adds the robot's belief (the belief-space MDP the paper's
 policy lives in): ``x_hat`` (3,), ``U`` (1,), ``heading`` (3,, the direction-consistency
@@ -33,7 +33,8 @@ truncated at ``time_budget``.
 
 Random streams: ``reset(seed=s)`` draws the start, the filter and the arm as
 ``run_episode(..., rng=numpy.random.default_rng(s))`` does (children 0, 1 and 3 of the
-seed's ``SeedSequence``); child 2, the controller's stream there, is
+seed's ``SeedSequence``) when the start region or point is given; without one, the region
+is drawn first from the start stream. Child 2, the controller's stream there, is
 :meth:`TableSearchEnv.controller_rng`, for an agent that wants to reproduce a rollout
 (``tests/test_env.py`` runs the learned policy through the environment and gets the
 rollout's trajectory, bit for bit).
@@ -184,7 +185,7 @@ class TableSearchEnv(gym.Env):
                                                  dict[str, Any]]:
         if self.stepper is None:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(action, dtype=float).reshape(3)
+        a = np.array(action, dtype=float).reshape(3)  # a copy: the caller keeps its array
         if not np.all(np.isfinite(a)):
             raise ValueError(f"the action must be finite, got {action!r}")
         speed = float(np.linalg.norm(a))
@@ -217,7 +218,7 @@ class TableSearchEnv(gym.Env):
 
     def _info(self, period: Any) -> dict[str, Any]:
         st = self.stepper
-        return {"tip": np.asarray(period.info.tip, dtype=float).copy(), "time": st.t,
+        return {"tip": self._arm.tip_position(), "time": st.t,  # after a teleport, too
                 "x_hat": np.asarray(st.summary.x_hat, dtype=float).copy(),
                 "U": float(st.summary.U), "heading": st.heading_estimate,
                 "command": np.asarray(period.command, dtype=float).copy(),

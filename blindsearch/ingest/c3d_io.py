@@ -8,8 +8,9 @@ interpreter on 8; neither can be turned into a clean error (``benchmarks/RESULTS
 
 What is read:
 
-* the points (``POINT:LABELS``, continued in ``LABELS2`` ... by the library) at
-  ``POINT:RATE``, in ``POINT:UNITS`` (mm, cm or m; anything else is refused), as
+* the points (``POINT:LABELS``, continued in ``LABELS2``, ``LABELS3`` ... past 255
+  points) at ``POINT:RATE`` (stored as float32: read back to 7 significant digits, so
+  59.94 Hz stays 59.94), in ``POINT:UNITS`` (mm, cm or m; anything else is refused), as
   floats or as scaled integers (``POINT:SCALE``);
 * the body: a point by its label, or a **segment**, the centroid of the markers labelled
   ``NAME:...`` (Vicon's ``Subject:Marker`` naming), which moves like a rigid body; valid
@@ -17,13 +18,19 @@ What is read:
 * occlusions: a sample with a negative residual is invalid (C3D's convention); the
   dataset's gap policy (:func:`blindsearch.ingest.track.regularise`, as for Motive) fills
   short gaps and leaves long ones invalid;
-* the up axis from ``POINT:Y_SCREEN`` when the file states it (``+Y``: Y-up, remapped
-  to Z-up; ``+Z``: Z-up), else Z-up (C3D's usual frame); ``up`` overrides it;
-* time: frame ``k`` is at ``(k - first_frame) / rate``; the first frame's time on the
-  file's clock is ``start_time``.
+* the up axis from ``POINT:Y_SCREEN`` (``+Y``: Y-up, remapped to Z-up; ``+Z`` or absent:
+  Z-up, C3D's usual frame); any other value is refused unless ``up`` is given, which
+  overrides the file;
+* time: frame ``k`` is at ``(k - first) / rate`` with ``first`` the first frame
+  (``TRIAL:ACTUAL_START_FIELD``, two 16-bit words, else the header's), and the first
+  frame's time on the file's clock, ``start_time``, is ``(first - 1) / rate``, or the
+  exact ``BLINDSEARCH:START_TIME`` of a blindsearch export. Fewer frames than the file's
+  frame range is a truncated file.
 
-:func:`write_c3d` writes one point per episode (mm, floats), invalid samples with residual
--1; orientations have no place in C3D points and are not written.
+:func:`write_c3d` writes one point per episode (mm, floats) from frame 1, invalid samples
+with residual -1, and the episode's start time in ``BLINDSEARCH:START_TIME`` (a frame
+number cannot hold a clock time such as a recording's Unix stamp); orientations have no
+place in C3D points and are not written.
 """
 
 from __future__ import annotations
@@ -81,44 +88,76 @@ def read_c3d(path: str | Path, body: str | None = None, up: str | None = None) -
         warnings.simplefilter("ignore")  # "no analog data" and the like
         try:
             reader = c3d.Reader(handle)
-            labels = [str(s).strip() for s in reader.point_labels]
-            rate = float(reader.point_rate)
-            first, last = int(reader.first_frame), int(reader.last_frame)
-            frames = [(int(i), p[:, :4].astype(np.float64)) for i, p, _ in reader.read_frames()]
+            labels = _labels(reader)
+            rate = float(f"{float(reader.point_rate):.7g}")
+            first, last = _frame_range(reader)
+            frames = [p[:, :4].astype(np.float64) for _, p, _ in reader.read_frames()]
         except Exception as e:  # a damaged file: struct.error, ValueError, AssertionError...
             why = str(e).splitlines()[0] if str(e) else "damaged"
             raise BadInput(f"not a readable C3D file ({type(e).__name__}: {why})", path) \
                 from None
         units = _string(reader, "POINT:UNITS")
         y_screen = _string(reader, "POINT:Y_SCREEN")
-    if not frames:
+        stamp = _string(reader, "BLINDSEARCH:START_TIME")
+    n = last - first + 1
+    if not frames or n < 1:
         raise BadInput("no frames (truncated?)", path, "data section")
-    if len(frames) < last - first + 1:
-        raise BadInput(f"truncated: the header says frames {first} to {last}, the file holds "
+    if len(frames) < n:
+        raise BadInput(f"truncated: the file's frames are {first} to {last}, it holds "
                        f"{len(frames)}", path, f"data section, frame {first + len(frames)}")
+    frames = frames[:n]
     if not (np.isfinite(rate) and rate > 0):
         raise BadInput(f"the point rate must be positive, got {rate}", path, "POINT:RATE")
     if units is None or units.lower() not in UNITS:
         raise BadInput(f"unknown length unit {units!r} (mm, cm or m)", path, "POINT:UNITS")
-    if len(labels) != frames[0][1].shape[0]:
-        raise BadInput(f"{len(labels)} labels for {frames[0][1].shape[0]} points", path,
+    if len(labels) < frames[0].shape[0]:
+        raise BadInput(f"{len(labels)} labels for {frames[0].shape[0]} points", path,
                        "POINT:LABELS")
+    labels = labels[:frames[0].shape[0]]
+    if up is None:
+        if y_screen not in (None, "", "+Y", "+Z"):
+            raise BadInput(f"up axis {y_screen!r} not understood (+Y or +Z): give --up", path,
+                           "POINT:Y_SCREEN")
+        up = "y" if y_screen == "+Y" else "z"
+    try:
+        start_time = float(stamp) if stamp else (first - 1) / rate
+    except ValueError:
+        raise BadInput(f"not a number: {stamp!r}", path, "BLINDSEARCH:START_TIME") from None
     index, name, kind = _choose(labels, body, path)
-    data = np.stack([p for _, p in frames])  # (n, points, 4): x, y, z, residual
+    data = np.stack(frames)  # (n, points, 4): x, y, z, residual
     sel = data[:, index, :]
     valid = np.all((sel[:, :, 3] >= 0) & np.all(np.isfinite(sel[:, :, :3]), axis=2), axis=1)
     pos = sel[:, :, :3].mean(axis=1) * UNITS[units.lower()]
     pos[~valid] = np.nan
-    numbers = np.array([i for i, _ in frames], dtype=float)
-    out = pd.DataFrame({"t": (numbers - first) / rate, "x": pos[:, 0], "y": pos[:, 1],
+    out = pd.DataFrame({"t": np.arange(n) / rate, "x": pos[:, 0], "y": pos[:, 1],
                         "z": pos[:, 2], "valid": valid})
-    if up is None:
-        up = "y" if y_screen == "+Y" else "z"
     out = remap_up(out, up)
-    return Track(frames=out, source=str(path), fps=rate, n_frames=len(frames),
-                 start_time=(first - 1) / rate, meta={},
+    return Track(frames=out, source=str(path), fps=rate, n_frames=n, start_time=start_time,
+                 meta={},
                  info={"format": "c3d", "body": name, "body_type": kind, "units": units,
                        "up": up, "markers": [labels[i] for i in index]})
+
+
+def _labels(reader: Any) -> list[str]:
+    """``POINT:LABELS`` and its continuations ``LABELS2``, ``LABELS3``, ... (255 a group)."""
+    out = [str(s).strip() for s in reader.get("POINT:LABELS").string_array]
+    k = 2
+    while (more := reader.get(f"POINT:LABELS{k}")) is not None:
+        out += [str(s).strip() for s in more.string_array]
+        k += 1
+    return out
+
+
+def _frame_range(reader: Any) -> tuple[int, int]:
+    """The first and last frame numbers. ``TRIAL:ACTUAL_START_FIELD`` is two 16-bit words,
+    low first (the ``c3d`` package weighs the high word by 65535, not 65536)."""
+    param = reader.get("TRIAL:ACTUAL_START_FIELD")
+    if param is not None:
+        words = param.uint16_array
+        first = int(words[0]) + int(words[1]) * 65536
+    else:
+        first = int(reader.header.first_frame)
+    return first, int(reader.last_frame)
 
 
 def _choose(labels: list[str], body: str | None, path: Path) -> tuple[list[int], str, str]:
@@ -148,7 +187,7 @@ def _listing(labels: list[str], most: int = 12) -> str:
 def write_c3d(path: str | Path, frames: pd.DataFrame, fps: float, *, body: str = "hand",
               up: str = "z", start_time: float = 0.0) -> Path:
     """Write an episode's frames (``t, x, y, z, valid``, metres, table frame Z-up) as a C3D
-    file with one point ``body`` in millimetres (atomically)."""
+    file with one point ``body`` in millimetres (atomically); see the module docstring."""
     import c3d
 
     pos = z_up_to(frames, up)[["x", "y", "z"]].to_numpy(dtype=float) * 1e3
@@ -165,8 +204,10 @@ def write_c3d(path: str | Path, frames: pd.DataFrame, fps: float, *, body: str =
             pt[0, 3] = -1.0
         rows.append((pt, empty))
     w.add_frames(rows)
-    w.set_start_frame(int(round(start_time * fps)) + 1)
     w.set_screen_axis("+X", "+Z" if up == "z" else "+Y")
+    stamp = repr(float(start_time))
+    w.add_group(100, "BLINDSEARCH", "blindsearch export").add_str(
+        "START_TIME", "time of the first frame (s)", stamp, len(stamp))
     path = Path(path)
     with atomic_path(path) as tmp, open(tmp, "wb") as f, warnings.catch_warnings():
         warnings.simplefilter("ignore")
