@@ -13,7 +13,8 @@ Usage::
         [--seed 1] [--workers 2] [--out DIR] [--configs gmr,gmr:none,hybrid,greedy,greedy:all]
 
 A configuration is ``CONTROLLER[:REFLEXES]`` with REFLEXES as ``rollout --reflexes`` takes
-it (``default`` when omitted). The rollout directories are kept under ``--out``.
+it, names joined by ``+`` instead of commas (``default`` when omitted). The rollout
+directories are kept under ``--out``.
 """
 
 from __future__ import annotations
@@ -26,19 +27,11 @@ import pandas as pd
 from scipy.stats import binomtest
 
 from blindsearch.control import run_rollouts
-from blindsearch.control.reflexes import DEFAULT_REFLEXES, default_reflexes
+from blindsearch.control.reflexes import reflex_names
 from blindsearch.scene import Scene
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_CONFIGS = "gmr,gmr:none,hybrid,greedy,greedy:all,infogain"
-
-
-def reflex_names(controller: str, spec: str) -> list[str]:
-    if spec == "default":
-        return list(default_reflexes(controller))
-    if spec == "all":
-        return list(DEFAULT_REFLEXES)
-    return [] if spec == "none" else spec.split("+")
 
 
 def row(name: str, reflexes: list[str], table: pd.DataFrame, regions: list[str]) -> str:
@@ -74,7 +67,7 @@ def main() -> None:
     t0 = time.time()
     for cfg in args.configs.split(","):
         controller, _, spec = cfg.partition(":")
-        names = reflex_names(controller, spec or "default")
+        names = reflex_names((spec or "default").replace("+", ","), controller)
         table = run_rollouts(args.model, controller, args.runs,
                              args.out / cfg.replace(":", "-").replace("+", "-"), scene=scene,
                              seed=args.seed, workers=args.workers, arm=args.arm,

@@ -32,7 +32,7 @@ _EXPORTS = {
     "make_reflexes": "blindsearch.control.reflexes",
     "Percept": "blindsearch.control.percept",
     "run_episode": "blindsearch.control.loop",
-    "Teleport": "blindsearch.control.loop",
+    "Teleport": "blindsearch.control.stepper",
     "EpisodeResult": "blindsearch.control.loop",
     "Stepper": "blindsearch.control.stepper",
     "Recorder": "blindsearch.control.recorder",

@@ -65,21 +65,12 @@ def reflexes_from_args(args: argparse.Namespace, controller: str) -> list[dict]:
     """The reflex spec (``make_controller(reflexes=...)``) the options ask for: names in
     priority order, each with the settings given on the command line (the others keep
     the reflex's defaults); a 0 that switches a reflex off drops it."""
-    from blindsearch.control.reflexes import DEFAULT_REFLEXES, REFLEXES, default_reflexes
+    from blindsearch.control.reflexes import reflex_names
 
-    text = args.reflexes.strip()
-    if text == "default":
-        names = list(default_reflexes(controller))
-    elif text == "all":
-        names = list(DEFAULT_REFLEXES)
-    elif text == "none":
-        names = []
-    else:
-        names = [n.strip() for n in text.split(",") if n.strip()]
-        unknown = [n for n in names if n not in REFLEXES]
-        if unknown:
-            raise BadInput(f"unknown reflex {unknown[0]!r} in --reflexes (known: "
-                           f"{', '.join(REFLEXES)}; or all, none, default)")
+    try:
+        names = reflex_names(args.reflexes, controller)
+    except ValueError as e:
+        raise BadInput(str(e), where="option --reflexes") from None
     settings = {
         "lift": {"pressed_after": args.lift_after, "wall_after": args.wall_after,
                  "hold": args.lift_hold},

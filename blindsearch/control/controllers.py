@@ -529,11 +529,12 @@ def make_controller(name: str, model: PolicyModel | None = None, scene: Scene | 
         The learned policy (needed by ``gmr``, ``gmr-plain`` and ``hybrid``).
     scene : Scene, optional
         The map (default :meth:`Scene.default`).
-    reflexes : "default", "all", None or a sequence
+    reflexes : str, None or a sequence
         The safety reflexes around the controller, in priority order: "default" (every
         reflex with its default settings for the learned controllers ``gmr``,
         ``gmr-plain`` and ``hybrid``, none for the baselines, as in the paper), "all"
-        (every reflex, any controller), None or ``()`` (none), or a spec for
+        (every reflex, any controller), "none", None or ``()`` (none), names separated by
+        commas (:func:`~blindsearch.control.reflexes.reflex_names`), or a spec for
         :func:`blindsearch.control.reflexes.make_reflexes` (names, settings dicts or
         reflex objects). With any reflex the result is a
         :class:`~blindsearch.control.reflexes.ReflexArbiter` around the controller.
@@ -541,12 +542,7 @@ def make_controller(name: str, model: PolicyModel | None = None, scene: Scene | 
         ``kp``, ``beta_min``, ``beta_max`` (the speed law) and the controller's own
         keyword arguments (``temperature``, ``threshold``, ``u_floor``, ``step``, ...).
     """
-    from blindsearch.control.reflexes import (
-        DEFAULT_REFLEXES,
-        ReflexArbiter,
-        default_reflexes,
-        make_reflexes,
-    )
+    from blindsearch.control.reflexes import ReflexArbiter, make_reflexes, reflex_names
     from blindsearch.errors import BadInput
 
     scene = scene or Scene.default()
@@ -556,12 +552,9 @@ def make_controller(name: str, model: PolicyModel | None = None, scene: Scene | 
         raise BadInput(f"unknown controller '{name}' (known: {', '.join(CONTROLLER_NAMES)})")
     if name in NEEDS_MODEL and model is None:
         raise BadInput(f"controller '{name}' needs a policy model")
-    if isinstance(reflexes, str):
-        if reflexes not in ("default", "all"):
-            raise BadInput(f"reflexes must be 'default', 'all', None or a list, got "
-                           f"{reflexes!r}")
-        reflexes = DEFAULT_REFLEXES if reflexes == "all" else default_reflexes(name)
     try:
+        if isinstance(reflexes, str):
+            reflexes = reflex_names(reflexes, name)
         if name == "greedy":
             inner: Controller = GreedyController(scene, speed, **params)
         elif name == "infogain":

@@ -32,35 +32,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from blindsearch.belief import BeliefSummary, BeliefTracker
+from blindsearch.belief import BeliefTracker
 from blindsearch.control.arm import Arm, make_arm
 from blindsearch.control.controllers import SearchController
 from blindsearch.control.metrics import episode_summary
 from blindsearch.control.recorder import Recorder
-from blindsearch.control.stepper import Stepper
+from blindsearch.control.stepper import Stepper, Teleport
 from blindsearch.scene import Box, Scene, StartRegion
-
-
-@dataclass(frozen=True)
-class Teleport:
-    """Move the true fingertip to ``target`` once, without telling the filter.
-
-    Triggered at ``at_time`` (s) if given, else when ``getattr(summary, feature)`` first
-    falls below ``below`` (after ``min_time`` seconds). With neither given the trigger is
-    "localised": ``sigma_max < 0.01`` m.
-    """
-
-    target: tuple[float, float, float]
-    at_time: float | None = None
-    below: float | None = None
-    feature: str = "sigma_max"
-    min_time: float = 0.5
-
-    def due(self, t: float, summary: BeliefSummary) -> bool:
-        if self.at_time is not None:
-            return t >= self.at_time
-        below = 0.01 if self.below is None else self.below
-        return t >= self.min_time and float(getattr(summary, self.feature)) < below
 
 
 @dataclass
@@ -207,9 +185,10 @@ def run_episode(controller: SearchController, scene: Scene, start: Any, rng: np.
         tracker = make_tracker(scene, n_particles, r_filter, init_obj, belief_every,
                                control_rate, uniform_rate, **(tracker_params or {}))
     controller.reset(r_ctrl)
-    stepper = Stepper(arm_obj, tracker, controller, dt, belief_every, heading, filter_noise)
+    stepper = Stepper(arm_obj, tracker, controller, dt, belief_every, heading, filter_noise,
+                      teleport)
     rec = Recorder(int(np.ceil(time_budget * control_rate)) + 2, record_particles)
-    teleported_at, err_before = None, float("nan")
+    err_before = float("nan")
     wall0 = time.perf_counter()
     reached = False
     while not reached and stepper.t < time_budget - 1e-9:
@@ -218,18 +197,15 @@ def run_episode(controller: SearchController, scene: Scene, start: Any, rng: np.
             rec.particles(period.t0, tracker)
         rec.row(period, stepper.summary, controller)
         reached = bool(period.info.goal_touched)
-        if (teleport is not None and teleported_at is None and not reached
-                and teleport.due(period.t1, stepper.summary)):
+        if period.teleported:  # the row holds the tip and belief just before the jump
             err_before = rec.last("err")
-            arm_obj.teleport(np.asarray(teleport.target, dtype=float))
-            teleported_at = period.t1
             rec.mark_teleport()
     traj = rec.trajectory()
     summary = episode_summary(
         scene, traj, controller=controller.name, reflexes=controller.reflex_stats(),
         start=start_pos, region=region,
         teleport_target=None if teleport is None else teleport.target,
-        teleported_at=teleported_at, error_before_teleport=err_before,
+        teleported_at=stepper.teleported_at, error_before_teleport=err_before,
         belief_steps=stepper.n_belief, control_rate=control_rate,
         wall_time=time.perf_counter() - wall0, timing=stepper.timing)
     return EpisodeResult(reached, summary["path_length"], summary["time"], traj, summary,

@@ -342,6 +342,24 @@ def default_reflexes(controller: str) -> tuple[str, ...]:
     return DEFAULT_REFLEXES if controller in NEEDS_MODEL else ()
 
 
+def reflex_names(text: str, controller: str) -> list[str]:
+    """The reflex names a keyword or list asks for: "default" (:func:`default_reflexes`),
+    "all", "none", or names separated by commas, in priority order."""
+    text = text.strip()
+    if text == "default":
+        return list(default_reflexes(controller))
+    if text == "all":
+        return list(DEFAULT_REFLEXES)
+    if text == "none":
+        return []
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in REFLEXES]
+    if unknown:
+        raise ValueError(f"unknown reflex {unknown[0]!r} (known: {', '.join(REFLEXES)}; "
+                         "or all, none, default)")
+    return names
+
+
 def make_reflexes(spec: Sequence[str | dict[str, Any] | Reflex] | None, scene: Scene
                   ) -> list[Reflex]:
     """Reflexes from a spec, in its order (the priority order).

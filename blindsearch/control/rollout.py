@@ -92,7 +92,8 @@ def rollout_task(index: int, seed: np.random.SeedSequence, spec: dict[str, Any]
     arguments, the output directory.
     """
     from blindsearch.control.controllers import make_controller
-    from blindsearch.control.loop import Teleport, run_episode
+    from blindsearch.control.loop import run_episode
+    from blindsearch.control.stepper import Teleport
 
     scene = Scene.from_dict(spec["scene"])
     model = load_policy(spec.get("model"))

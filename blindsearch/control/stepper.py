@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from blindsearch.belief import BeliefTracker
+from blindsearch.belief import BeliefSummary, BeliefTracker
 from blindsearch.control.arm import Arm, StepInfo
 from blindsearch.control.controllers import SearchController
 from blindsearch.control.percept import Percept
@@ -32,9 +32,32 @@ HEADINGS: tuple[str, ...] = ("measured", "command")
 
 
 @dataclass(frozen=True)
+class Teleport:
+    """Move the true fingertip to ``target`` once, without telling the filter.
+
+    Triggered at ``at_time`` (s) if given, else when ``getattr(summary, feature)`` first
+    falls below ``below`` (after ``min_time`` seconds). With neither given the trigger is
+    "localised": ``sigma_max < 0.01`` m.
+    """
+
+    target: tuple[float, float, float]
+    at_time: float | None = None
+    below: float | None = None
+    feature: str = "sigma_max"
+    min_time: float = 0.5
+
+    def due(self, t: float, summary: BeliefSummary) -> bool:
+        if self.at_time is not None:
+            return t >= self.at_time
+        below = 0.01 if self.below is None else self.below
+        return t >= self.min_time and float(getattr(summary, self.feature)) < below
+
+
+@dataclass(frozen=True)
 class Period:
     """What one :meth:`Stepper.step` did: from ``t0`` to ``t1`` (s), the arm's report, the
-    commanded velocity and its norm, and whether the belief was updated first."""
+    commanded velocity and its norm, whether the belief was updated first, and whether the
+    true tip was teleported at the end (``info`` is from before the jump)."""
 
     t0: float
     t1: float
@@ -42,6 +65,7 @@ class Period:
     command: np.ndarray
     speed: float
     fresh: bool
+    teleported: bool = False
 
 
 class Stepper:
@@ -63,11 +87,14 @@ class Stepper:
         Direction-consistency reference (see the module docstring).
     filter_noise : float, optional
         Motion-noise standard deviation (m per belief step); None = the tracker's own.
+    teleport : Teleport, optional
+        Fault injection: checked after every period (not once the goal is touched); when
+        due, the arm's true tip jumps and ``teleported_at`` records when.
     """
 
     def __init__(self, arm: Arm, tracker: BeliefTracker, controller: SearchController, dt: float,
                  belief_every: int = 2, heading: str = "measured",
-                 filter_noise: float | None = None) -> None:
+                 filter_noise: float | None = None, teleport: Teleport | None = None) -> None:
         if heading not in HEADINGS:
             raise ValueError("heading must be 'measured' or 'command'")
         if belief_every < 1:
@@ -75,6 +102,8 @@ class Stepper:
         self.arm, self.tracker, self.controller = arm, tracker, controller
         self.dt, self.belief_every, self.heading = float(dt), int(belief_every), heading
         self.filter_noise = filter_noise
+        self.teleport = teleport
+        self.teleported_at: float | None = None
         self.summary = tracker.summary()
         self.t = 0.0
         self.n_belief = 0
@@ -149,7 +178,12 @@ class Stepper:
         timing["controller"] += clock() - t0
         self.t = t_end
         self._info = info
-        return Period(t_start, t_end, info, v, sp, decide)
+        jump = (self.teleport is not None and self.teleported_at is None
+                and not info.goal_touched and self.teleport.due(t_end, self.summary))
+        if jump:
+            self.arm.teleport(np.asarray(self.teleport.target, dtype=float))
+            self.teleported_at = t_end
+        return Period(t_start, t_end, info, v, sp, decide, bool(jump))
 
     @property
     def heading_estimate(self) -> np.ndarray:

@@ -51,9 +51,9 @@ from gymnasium import spaces
 from blindsearch.belief import BeliefSummary
 from blindsearch.control.arm import make_arm
 from blindsearch.control.controllers import Controller, Particles, SpeedLaw
-from blindsearch.control.loop import Teleport, make_tracker, resolve_init, resolve_start
+from blindsearch.control.loop import make_tracker, resolve_init, resolve_start
 from blindsearch.control.reflexes import ReflexArbiter, make_reflexes
-from blindsearch.control.stepper import Stepper
+from blindsearch.control.stepper import Stepper, Teleport
 from blindsearch.scene import Scene
 
 
@@ -168,8 +168,7 @@ class TableSearchEnv(gym.Env):
         self.controller.reset(np.random.default_rng(0))  # the agent draws nothing
         self._agent.action = np.zeros(3)
         self.stepper = Stepper(self._arm, tracker, self.controller, 1.0 / self.control_rate,
-                               self.belief_every)
-        self._teleported = False
+                               self.belief_every, teleport=self.teleport)
         self._odo = np.zeros(3)
         # Period 0 stands still and feels; the first belief update uses its touch.
         period = self.stepper.act(decide=False)
@@ -196,17 +195,14 @@ class TableSearchEnv(gym.Env):
             period = st.act(decide=k == 0)
             self._odo += period.info.odometry
             touched = bool(period.info.goal_touched)
-            if (self.teleport is not None and not self._teleported and not touched
-                    and self.teleport.due(period.t1, st.summary)):
-                self._arm.teleport(np.asarray(self.teleport.target, dtype=float))
-                self._teleported = True
-            if touched or st.t >= self.time_budget - 1e-9:
+            out_of_time = st.t >= self.time_budget - 1e-9
+            if touched or out_of_time:
                 break
         if not touched:
             st.update_belief()
         reward = (self.goal_reward if touched else 0.0) - self.time_penalty * (
             k + 1) / self.control_rate
-        truncated = not touched and st.t >= self.time_budget - 1e-9
+        truncated = out_of_time and not touched
         return self._observe(period), reward, touched, truncated, self._info(period)
 
     # ------------------------------------------------------------------ observations
@@ -222,7 +218,7 @@ class TableSearchEnv(gym.Env):
                 "x_hat": np.asarray(st.summary.x_hat, dtype=float).copy(),
                 "U": float(st.summary.U), "heading": st.heading_estimate,
                 "command": np.asarray(period.command, dtype=float).copy(),
-                "mode": self.controller.mode, "teleported": self._teleported,
+                "mode": self.controller.mode, "teleported": st.teleported_at is not None,
                 "reflexes": self.controller.reflex_stats()}
 
     @property
