@@ -16,9 +16,10 @@ One step is :meth:`ParticleFilter.predict` then :meth:`ParticleFilter.update`:
    likely, carrying the same posterior mass (see the class docstring).
 2. **update** adds the log-likelihood to the log-weights and normalises with
    log-sum-exp. If no particle explains the observation better than
-   ``degeneracy_threshold`` (or every particle is infeasible), the belief is *totally
-   degenerate*: it is reinitialised uniformly over the workspace and weighted by the
-   same observation, and ``n_reinit`` counts it. Weights never become NaN.
+   ``degeneracy_threshold`` (or every particle is infeasible, or those that explain it
+   all had zero weight), the belief is *totally degenerate*: it is reinitialised
+   uniformly over the workspace and weighted by the same observation, and ``n_reinit``
+   counts it. Weights never become NaN.
 3. When ESS = 1 / sum w^2 falls below ``resample_threshold * N`` (default N/2) the
    particles are resampled (systematic by default; any
    :mod:`blindsearch.belief.resampling` scheme or callable) and moved: ``n_moves``
@@ -191,6 +192,9 @@ class ParticleFilter:
         self.n_uniform = int(round(self.uniform_fraction * self.n))
         if self.uniform_fraction > 0 and self.n_uniform == 0:
             self.n_uniform = 1
+        # At least one particle keeps the old belief's (1 - eps) share (with N = 2 and
+        # eps >= 0.75 every particle was re-drawn and the rescaling divided by zero).
+        self.n_uniform = min(self.n_uniform, self.n - 1)
         self.redraw_pool = int(redraw_pool)
         self._shell: tuple[Box | None, float] | None = None
         self.reset(init)
@@ -332,7 +336,16 @@ class ParticleFilter:
         log_z = None
         if self.redraw_pool > 0 and redrawn is not None:
             log_z = self._importance_redraw(redrawn, ll, z)
-        if not np.max(ll) > self.log_degeneracy:
+        degenerate = not np.max(ll) > self.log_degeneracy
+        if not degenerate:
+            logw = self._logw + ll
+            if log_z is not None:
+                logw[redrawn] = self._logw[redrawn] + log_z
+            # Those who explain the observation may all carry zero weight (they were
+            # infeasible last step) while the weighted ones have just become impossible:
+            # the posterior is 0/0 (normalising gave NaN weights), the belief is wrong.
+            degenerate = not np.max(logw) > -np.inf
+        if degenerate:
             # Nobody explains the observation: the belief is wrong. Start again from a
             # uniform belief weighted by this observation.
             self.reinit = True
@@ -342,10 +355,6 @@ class ParticleFilter:
             logw = np.where(np.isfinite(ll), ll, -np.inf)
             if not np.any(np.isfinite(logw)):
                 logw = np.zeros(self.n)
-        else:
-            logw = self._logw + ll
-            if log_z is not None:
-                logw[redrawn] = self._logw[redrawn] + log_z
         self._set_logw(logw)
         self.ess_observed = self.ess
         if self.ess_observed < self.resample_threshold * self.n:

@@ -243,6 +243,17 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
         raise ValueError(f"kernel must be 'flat' or 'gaussian', not {kernel!r}")
     if em_init not in ("labels", "warm", "cold"):
         raise ValueError(f"em_init must be 'labels', 'warm' or 'cold', not {em_init!r}")
+    # The floor is what keeps a component of identical (resampled, motionless) or
+    # coplanar (on the table top) particles non-singular and U finite: without it that
+    # belief crashed the fit or gave U = -inf.
+    if not (np.isfinite(covariance_floor) and covariance_floor > 0):
+        raise ValueError(f"covariance_floor must be positive and finite, got {covariance_floor}")
+    if not (np.isfinite(bandwidth) and bandwidth > 0):
+        raise ValueError(f"bandwidth must be positive and finite, got {bandwidth}")
+    if len(x) == 0 or not np.all(np.isfinite(x)):
+        raise ValueError("particles must be finite, at least one")
+    if not (np.all(np.isfinite(w)) and np.all(w >= 0) and w.sum() > 0):
+        raise ValueError("weights must be finite and non-negative with a positive sum")
     flat = kernel == "flat"
     keep = w > (prune * w.sum() / len(w) if flat else 1e-9 * w.max())
     x, w = x[keep], w[keep] / w[keep].sum()

@@ -275,7 +275,9 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
     segmentation : str or callable
         A name in :data:`SEGMENTATIONS` or a rule ``triples -> labels``.
     k_min, k_max : int
-        K range of each segment's BIC sweep (clipped to the segment's size).
+        K range of each segment's BIC sweep. K values above a segment's number of
+        distinct triples are dropped (K = that number when none is left), with a
+        ``UserWarning`` saying the number of components was reduced.
     k_values : sequence of int, optional
         Explicit K values instead of the range.
     n_init : int
@@ -349,7 +351,18 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
     # so the pool stays busy); a segment stops once `patience` K values past its best BIC
     # have not improved on it. The largest K are the most expensive fits, and past a
     # clear minimum the BIC penalty only grows.
-    todo = {n: [k for k in ks if k <= seg_rows[n].size] for n in swept}
+    # A segment cannot hold more components than distinct triples (duplicates included,
+    # a K above that fits coincident components): larger K are dropped, and when none is
+    # left the segment gets K = its distinct count, with a warning (it used to crash).
+    seg_ks: dict[str, list[int]] = {}
+    for n in swept:
+        cap = int(np.unique(Z[seg_rows[n]], axis=0).shape[0])
+        seg_ks[n] = [k for k in ks if k <= cap] or [cap]
+        if ks[-1] > cap:
+            warnings.warn(f"segment {n!r} has {cap} distinct triples, fewer than K = {ks[-1]}: "
+                          f"number of components reduced, K in {seg_ks[n][0]}..{seg_ks[n][-1]}",
+                          UserWarning, stacklevel=2)
+    todo = {n: list(seg_ks[n]) for n in swept}
     by_key: dict[tuple[str, int], dict] = {}
     stopped_early: dict[str, int] = {}
     # (Without patience there is nothing to wait for: one wave, no synchronisation.)
@@ -366,7 +379,7 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
         by_key.update(_run(tasks, keys, workers, "BIC sweep"))
         if patience:
             for n in swept:
-                done = [k for k in ks if (n, k) in by_key]
+                done = [k for k in seg_ks[n] if (n, k) in by_key]
                 bics = [by_key[(n, k)]["bic"] for k in done]
                 if todo[n] and len(done) - 1 - int(np.argmin(bics)) >= patience:
                     stopped_early[n] = done[-1]
@@ -375,7 +388,7 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
 
     chosen = {}
     for n in swept:
-        rs = [by_key[(n, k)] for k in ks if (n, k) in by_key]
+        rs = [by_key[(n, k)] for k in seg_ks[n] if (n, k) in by_key]
         chosen[n] = rs[int(np.argmin([r["bic"] for r in rs]))]
     # Extra restarts at each chosen K (each itself best of n_init): the sweep needs the
     # shape of the BIC curve, the model needs the best optimum at the chosen K.
@@ -396,7 +409,7 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
     segments, parts = [], []
     n_used = sum(seg_rows[n].size for n in swept)
     for n in swept:
-        rs = [by_key[(n, k)] for k in ks if (n, k) in by_key]
+        rs = [by_key[(n, k)] for k in seg_ks[n] if (n, k) in by_key]
         best = chosen[n]
         bic = [best["bic"] if r["k"] == best["k"] else r["bic"] for r in rs]
         i_best = [r["k"] for r in rs].index(best["k"])
