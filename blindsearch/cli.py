@@ -6,7 +6,14 @@ only assembles them and owns the exit-code contract:
 
 * 0: success;
 * 2: bad input (one line on stderr naming the file and the place);
-* 1: anything else (one line; set ``BLINDSEARCH_DEBUG=1`` for the traceback).
+* 1: an output that cannot be written: no room (full disk, quota, file-size limit) or
+  no permission (read-only file system, mode), i.e. an ``OSError`` with errno ENOSPC,
+  EFBIG, EDQUOT, EROFS, EACCES or EPERM: one line ``blindsearch CMD: error: cannot write
+  PATH: REASON``, PATH the output (see :class:`blindsearch.outputs.CannotWrite`), and no
+  partial output left under its name;
+* 1: anything else (one line, "internal error"; set ``BLINDSEARCH_DEBUG=1`` for the
+  traceback);
+* 130: interrupted (Ctrl-C).
 
 Stage modules import their heavy dependencies inside the command functions, so
 ``blindsearch --help`` stays fast.
@@ -84,6 +91,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as e:  # noqa: BLE001 - the CLI contract: one line, exit 1
         if os.environ.get("BLINDSEARCH_DEBUG"):
             traceback.print_exc()
+        from blindsearch.outputs import WRITE_ERRNOS
+
+        if isinstance(e, OSError) and e.errno in WRITE_ERRNOS:
+            # Not our bug: no room or no permission. os.strerror, not e.strerror, which
+            # some writers (pyarrow) fill with a paragraph.
+            path = e.filename
+            path = os.fsdecode(path) if isinstance(path, bytes) else path
+            path = "the output" if path is None else path
+            print(f"blindsearch {args.command}: error: cannot write {path}: "
+                  f"{os.strerror(e.errno)}", file=sys.stderr)
+            return 1
         msg = str(e).splitlines()[0] if str(e) else ""
         print(f"blindsearch {args.command}: internal error: {type(e).__name__}: {msg}",
               file=sys.stderr)

@@ -3,19 +3,192 @@
 A command either leaves a complete output or none: files are written to a temporary
 name in the destination directory and renamed into place (``os.replace`` is atomic on
 POSIX within one file system); directories are built under a temporary sibling and
-renamed at the end.
+renamed at the end. An existing directory is swapped with the new one in one step
+(Linux ``renameat2(RENAME_EXCHANGE)``); where that is not available it is moved aside
+first, and a run killed between the two renames leaves it in ``.NAME.PID.XXXXXXXX.old/x``,
+which the next write of ``NAME`` moves back if ``NAME`` is still missing.
+
+A killed run (SIGKILL, power loss, out of memory) cannot clean up after itself. What it
+leaves is never under the final name, only hidden temporary siblings in the output's
+directory, named after the output and the writer's process id:
+
+* ``.NAME.PID.XXXXXXXX.tmp`` (:func:`atomic_write_bytes`, :func:`atomic_directory`);
+* ``.STEM.PID.XXXXXXXX.tmp.SUFFIX`` (:func:`atomic_path`, which keeps the suffix);
+* ``.NAME.PID.XXXXXXXX.old`` (:func:`atomic_directory`'s previous output, on its way out).
+
+The final name still holds the previous complete output, if there was one, or nothing.
+(A file output's configuration beside it, ``NAME.config.json``, is a second write: a run
+killed between the two leaves the new output with the previous run's configuration.) The
+worker processes of a killed command (:func:`blindsearch.parallel.map_tasks`) notice
+within a second and exit (until then they may write into the abandoned temporary, never
+under the final name).
+
+The next atomic write of the same output removes the siblings whose process no longer
+exists (``os.kill(pid, 0)`` raises ``ProcessLookupError``); those of a live process (a
+concurrent writer) are left alone, as are temporary names without a process id (written
+by versions before it was added). The check sees the processes of this host's process
+namespace only: writers on other machines sharing the directory are not told apart.
+
+A write that fails for want of room or permission (full disk, file-size limit, quota,
+read-only file system, no permission) raises :class:`CannotWrite`, an ``OSError`` whose
+``filename`` is the output being written (the outermost one: a dataset directory rather
+than a file inside its temporary copy); the CLI prints it in one line and exits 1.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
+import re
 import shutil
+import sys
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
+
+#: ``errno`` values that mean "this output cannot be written here" (room, permission).
+WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EFBIG, errno.EROFS, errno.EACCES, errno.EPERM,
+                          errno.EDQUOT})
+# Of these, the ones that only ever come from writing (EACCES/EPERM also come from reads).
+_WRITE_ONLY_ERRNOS = frozenset({errno.ENOSPC, errno.EFBIG, errno.EROFS, errno.EDQUOT})
+
+
+class CannotWrite(OSError):
+    """An output could not be written: no room (disk, quota, file-size limit) or no
+    permission (read-only file system, mode). ``filename`` is the output, ``strerror``
+    the operating system's reason."""
+
+
+def _cannot_write(e: OSError, path: Path) -> CannotWrite:
+    return CannotWrite(e.errno, os.strerror(e.errno), str(path))
+
+
+def _inside(filename: Any, root: Path) -> bool:
+    if not isinstance(filename, str | bytes | os.PathLike):
+        return False
+    f, r = Path(os.path.abspath(os.fsdecode(filename))), Path(os.path.abspath(root))
+    return f == r or r in f.parents
+
+
+@contextlib.contextmanager
+def _naming(path: Path, tmp: Path | None = None) -> Iterator[None]:
+    """Turn a write failure inside the block into :class:`CannotWrite` naming ``path``.
+
+    Without ``tmp`` the block is this module's own operations on ``path`` (its directory,
+    its temporary, the rename): every errno of :data:`WRITE_ERRNOS` counts. With ``tmp``
+    the block is a writer's body, which may also read inputs: ENOSPC/EFBIG/EROFS/EDQUOT
+    count, EACCES/EPERM only when the failing name is inside ``tmp``. A
+    :class:`CannotWrite` from an output nested in this one (inside ``tmp``) is renamed to
+    this one.
+    """
+    try:
+        yield
+    except CannotWrite as e:
+        if tmp is not None and not _inside(e.filename, tmp):
+            raise
+        raise CannotWrite(e.errno, e.strerror, str(path)) from e
+    except OSError as e:
+        if e.errno in _WRITE_ONLY_ERRNOS or (
+                e.errno in WRITE_ERRNOS and (tmp is None or _inside(e.filename, tmp))):
+            raise _cannot_write(e, path) from e
+        raise
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (in this process namespace)."""
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (OSError, OverflowError):  # EPERM: someone else's process, alive
+        return True
+    return True
+
+
+def _temp_prefix(name: str) -> str:
+    return f".{name}.{os.getpid()}."
+
+
+def remove_stale_temps(path: str | Path, key: str | None = None,
+                       suffixes: tuple[str, ...] = (".tmp",)) -> list[Path]:
+    """Remove the temporary siblings of ``path`` left by writers that no longer run.
+
+    A sibling is ``.KEY.PID.XXXXXXXX`` + one of ``suffixes`` in ``path``'s directory
+    (``KEY`` defaults to ``path``'s name), with ``PID`` a process that does not exist.
+    Returns what was removed. Called by every atomic write before it starts.
+    """
+    path = Path(path)
+    key = path.name if key is None else key
+    pattern = re.compile(re.escape(f".{key}.") + r"(\d+)\.[A-Za-z0-9_]+("
+                         + "|".join(re.escape(s) for s in suffixes) + r")")
+    try:
+        entries = list(os.scandir(path.parent))
+    except OSError:  # no directory yet (or unreadable): nothing of ours there
+        return []
+    removed = []
+    prefix = f".{key}."
+    for entry in entries:
+        if not entry.name.startswith(prefix):  # most entries: skip the regex
+            continue
+        m = pattern.fullmatch(entry.name)
+        if m is None or _alive(int(m.group(1))):
+            continue
+        p = Path(entry.path)
+        if m.group(2) == ".old" and os.path.lexists(p / "x") and not os.path.lexists(path):
+            # Killed between moving the old output aside and moving the new one in.
+            with contextlib.suppress(OSError):
+                os.replace(p / "x", path)
+        _remove(p)
+        removed.append(p)
+    return removed
+
+
+def _remove(p: Path) -> None:
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p, ignore_errors=True)
+    else:
+        with contextlib.suppress(FileNotFoundError):
+            p.unlink()
+
+
+_RENAMEAT2: Any = None
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap ``a`` and ``b`` atomically (Linux ``renameat2(RENAME_EXCHANGE)``).
+
+    False where the call is not available (not Linux, no such libc function, a file
+    system that does not support it): the caller falls back to two renames.
+    """
+    global _RENAMEAT2
+    if not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+
+    if _RENAMEAT2 is None:
+        try:
+            fn = ctypes.CDLL(None, use_errno=True).renameat2
+        except (OSError, AttributeError):
+            fn = False
+        else:
+            fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                           ctypes.c_uint]
+            fn.restype = ctypes.c_int
+        _RENAMEAT2 = fn
+    if not _RENAMEAT2:
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    if _RENAMEAT2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
 
 
 def _umask() -> int:
@@ -36,19 +209,22 @@ def _publish_mode(path: str | Path, directory: bool = False) -> None:
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (temp file in the same directory + rename)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        _publish_mode(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+    with _naming(path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_temps(path)
+        fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(path.name), suffix=".tmp",
+                                   dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+            _publish_mode(tmp)
+            os.replace(tmp, path)
+        except BaseException:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+            raise
     return path
 
 
@@ -66,15 +242,19 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     extension still do.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}",
-                               dir=path.parent)
-    os.close(fd)
+    with _naming(path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_temps(path, key=path.stem, suffixes=(f".tmp{path.suffix}",))
+        fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(path.stem), suffix=f".tmp{path.suffix}",
+                                   dir=path.parent)
+        os.close(fd)
     tmp_path = Path(tmp)
     try:
-        yield tmp_path
-        _publish_mode(tmp_path)
-        os.replace(tmp_path, path)
+        with _naming(path, tmp_path):
+            yield tmp_path
+        with _naming(path):
+            _publish_mode(tmp_path)
+            os.replace(tmp_path, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
@@ -86,25 +266,41 @@ def atomic_directory(path: str | Path, overwrite: bool = True) -> Iterator[Path]
     """Build a directory under a temporary sibling and move it onto ``path`` at the end.
 
     On any exception the temporary directory is removed and ``path`` is left as it was.
-    With ``overwrite`` an existing ``path`` is replaced (moved aside first, then removed).
+    With ``overwrite`` an existing ``path`` is replaced: swapped with the new directory in
+    one step where the system can (then removed), else moved aside first.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    with _naming(path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_temps(path, suffixes=(".tmp", ".old"))
+        tmp = Path(tempfile.mkdtemp(prefix=_temp_prefix(path.name), suffix=".tmp",
+                                    dir=path.parent))
     try:
-        yield tmp
-        _publish_mode(tmp, directory=True)
-        if path.exists():
-            if not overwrite:
-                raise FileExistsError(f"{path} exists")
-            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
-            os.replace(path, old / "x")
-            os.replace(tmp, path)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, path)
+        with _naming(path, tmp):
+            yield tmp
+        with _naming(path):
+            _publish_mode(tmp, directory=True)
+            if os.path.lexists(path):
+                if not overwrite:
+                    raise FileExistsError(f"{path} exists")
+                if path.is_dir() and not path.is_symlink() and _exchange(tmp, path):
+                    _remove(tmp)  # now the previous output
+                else:
+                    old = Path(tempfile.mkdtemp(prefix=_temp_prefix(path.name), suffix=".old",
+                                                dir=path.parent))
+                    os.replace(path, old / "x")
+                    try:
+                        os.replace(tmp, path)
+                    except BaseException:
+                        with contextlib.suppress(OSError):  # put the previous output back
+                            os.replace(old / "x", path)
+                            old.rmdir()
+                        raise
+                    _remove(old)
+            else:
+                os.replace(tmp, path)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        _remove(tmp)
         raise
 
 
@@ -147,8 +343,8 @@ def config_path_for(output: str | Path) -> Path:
 
 
 def write_config(output: str | Path, config: dict[str, Any]) -> Path:
-    """Write the resolved configuration of a command next to its output."""
-    from blindsearch import __version__
+    """Write the resolved configuration of a command next to its output, headed by the
+    software versions and the commit (:func:`blindsearch.provenance.stamp`)."""
+    from blindsearch.provenance import stamp
 
-    full = {"blindsearch_version": __version__, **config}
-    return write_json(config_path_for(output), full)
+    return write_json(config_path_for(output), stamp(config))

@@ -15,8 +15,36 @@ from typing import Any
 
 from blindsearch.progress import progress
 
+_WATCHED_PARENT: int | None = None
 
-def _pinned(fn: Callable[..., Any], args: tuple) -> Any:
+
+def _exit_with_parent(parent: int) -> None:
+    """In a worker process: exit as soon as ``parent``, the command, is gone.
+
+    A pool's workers outlive a SIGKILLed command (nothing tells them), finish every task
+    already sent to them, writing into the command's abandoned temporary output, and
+    then wait idle for minutes. A daemon thread here ends the worker within a second.
+    """
+    global _WATCHED_PARENT
+    if os.getppid() != parent:
+        os._exit(1)
+    if _WATCHED_PARENT == parent:
+        return
+    _WATCHED_PARENT = parent
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="blindsearch-parent-watch", daemon=True).start()
+
+
+def _pinned(fn: Callable[..., Any], args: tuple, parent: int | None = None) -> Any:
+    if parent is not None:  # in a worker of the process ``parent``
+        _exit_with_parent(parent)
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(1):
@@ -48,5 +76,5 @@ def map_tasks(fn: Callable[..., Any], tasks: Sequence[tuple], workers: int | Non
     from joblib import Parallel, delayed
 
     runner = Parallel(n_jobs=min(workers, len(tasks)), backend="loky", return_as="generator")
-    gen = runner(delayed(_pinned)(fn, t) for t in tasks)
+    gen = runner(delayed(_pinned)(fn, t, os.getpid()) for t in tasks)
     return list(progress(gen, total=len(tasks), desc=desc, enabled=show_progress))

@@ -19,6 +19,7 @@ still frames keep NaN directions and ``moving = False``, and are filtered all th
 
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -245,6 +246,14 @@ def reconstruct_dataset(dataset_path: str | Path, out_path: str | Path, *,
         raise BadInput(f"unknown reconstruction setting ({e})") from None
     if p.init not in ("region", "workspace"):
         raise BadInput(f"init must be 'region' or 'workspace' (got {p.init!r})")
+    for name in ("bandwidth", "covariance_floor"):
+        v = getattr(p, name)
+        try:
+            ok = bool(np.isfinite(float(v)) and float(v) > 0)
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:  # the belief GMM needs both (fit_belief_mixture); say so, no traceback
+            raise BadInput(f"{name} must be a positive number (got {v!r})")
     out_path = Path(out_path)
     root = np.random.SeedSequence(int(seed))
     children = root.spawn(len(ds))
@@ -259,11 +268,16 @@ def reconstruct_dataset(dataset_path: str | Path, out_path: str | Path, *,
         {c: np.zeros(0) for c in TRIPLE_COLUMNS}, 0)
     with atomic_path(out_path) as tmp:
         df.to_parquet(tmp, index=False)
+        with open(tmp, "rb") as f:
+            digest = hashlib.file_digest(f, "sha256").hexdigest()
     cpu = float(sum(r[1] for r in results))
+    # Two files, two renames: a run killed between them leaves new triples beside the
+    # previous run's config, which the digest exposes (read_triples_config checks it).
     write_config(out_path, {
         "command": "belief",
         "dataset": str(ds.path),
         "output": str(out_path),
+        "output_sha256": digest,
         "seed": int(seed),
         "workers": resolve_workers(workers),
         "scene": ds.scene.to_dict(),

@@ -21,6 +21,7 @@ formats and are not exported.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 from pathlib import Path
@@ -51,7 +52,8 @@ def _episode_meta(row: dict[str, Any]) -> dict[str, Any]:
 
 def export_dataset(dataset_path: str | Path, fmt: str, out_dir: str | Path, *,
                    up: str | None = None,
-                   topic: str | None = None, body: str = "hand") -> list[Path]:
+                   topic: str | None = None, body: str = "hand",
+                   recorded_as: str | Path | None = None) -> list[Path]:
     """Write every episode of a dataset as one file of format ``fmt`` in ``out_dir``.
 
     Parameters
@@ -68,6 +70,10 @@ def export_dataset(dataset_path: str | Path, fmt: str, out_dir: str | Path, *,
         MCAP only: the topic (default ``/hand/pose``).
     body : str
         Motive CSV and C3D: the rigid body / marker / point name.
+    recorded_as : path, optional
+        The dataset's final path, when ``dataset_path`` is a temporary copy (``synth
+        --format`` exports before moving its output into place): the config records it,
+        and ``out_dir`` relative to it, instead of the temporary names.
 
     Returns
     -------
@@ -113,10 +119,16 @@ def export_dataset(dataset_path: str | Path, fmt: str, out_dir: str | Path, *,
                            topic=topic or DEFAULT_TOPIC, start_time_ns=int(round(start * 1e9)),
                            meta=meta)
             names.append(name)
-        from blindsearch import __version__
+        from blindsearch.provenance import stamp
 
-        config = {"blindsearch_version": __version__, "command": "export",
-                  "dataset": str(dataset_path), "format": fmt, "out": str(out_dir), "up": up,
+        shown, shown_out = Path(dataset_path), Path(out_dir)
+        if recorded_as is not None:
+            with contextlib.suppress(ValueError):
+                shown_out = Path(recorded_as) / shown_out.relative_to(dataset_path)
+            shown = Path(recorded_as)
+
+        config = {"command": "export",
+                  "dataset": str(shown), "format": fmt, "out": str(shown_out), "up": up,
                   "topic": topic, "body": body, "files": names}
-        (tmp / "config.json").write_text(json.dumps(to_jsonable(config), indent=2) + "\n")
+        (tmp / "config.json").write_text(json.dumps(to_jsonable(stamp(config)), indent=2) + "\n")
     return [out_dir / n for n in names]

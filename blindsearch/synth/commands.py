@@ -134,7 +134,7 @@ def synthesize(out: str | Path, *, scene: Any = None, subjects: int = 15, trials
         for f in formats:
             from blindsearch.ingest.export import export_dataset
 
-            export_dataset(tmp, f, tmp / "export" / f)
+            export_dataset(tmp, f, tmp / "export" / f, recorded_as=Path(out))
         write_config(tmp, config)
     return out
 
