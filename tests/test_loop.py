@@ -82,7 +82,7 @@ def test_probe_teleport_is_invisible_to_odometry():
 def test_greedy_with_a_perfect_belief_reaches_the_goal_from_a_known_start():
     start = np.array([-0.15, -0.25, 0.08])
     c = make_controller("greedy", scene=SCENE)
-    r = run_episode(c, SCENE, start, np.random.default_rng(0), init="perfect",
+    r = run_episode(c, SCENE, start, np.random.default_rng(0), arm="point", init="perfect",
                     n_particles=200, time_budget=30.0)
     assert r.reached
     # straight-ish: the path is at most 10 % longer than the straight line to the block
@@ -96,7 +96,7 @@ def test_greedy_with_a_perfect_belief_reaches_the_goal_from_a_known_start():
 
 def test_episode_contract_columns_path_and_error():
     c = make_controller("greedy", scene=SCENE)
-    r = run_episode(c, SCENE, "above", np.random.default_rng(1), n_particles=100,
+    r = run_episode(c, SCENE, "above", np.random.default_rng(1), arm="point", n_particles=100,
                     time_budget=2.0)
     tr = r.trajectory
     assert list(tr.columns) == list(TRAJECTORY_COLUMNS)
@@ -122,11 +122,11 @@ def test_episode_contract_columns_path_and_error():
 
 def test_same_seed_same_episode_different_seed_different_start():
     c = make_controller("greedy", scene=SCENE)
-    a = run_episode(c, SCENE, "front", np.random.default_rng(7), n_particles=100,
+    a = run_episode(c, SCENE, "front", np.random.default_rng(7), arm="point", n_particles=100,
                     time_budget=1.0)
-    b = run_episode(c, SCENE, "front", np.random.default_rng(7), n_particles=100,
+    b = run_episode(c, SCENE, "front", np.random.default_rng(7), arm="point", n_particles=100,
                     time_budget=1.0)
-    d = run_episode(c, SCENE, "front", np.random.default_rng(8), n_particles=100,
+    d = run_episode(c, SCENE, "front", np.random.default_rng(8), arm="point", n_particles=100,
                     time_budget=1.0)
     cols = ["x", "y", "z", "bx", "by", "bz", "U"]
     np.testing.assert_array_equal(a.trajectory[cols].to_numpy(), b.trajectory[cols].to_numpy())
@@ -136,8 +136,8 @@ def test_same_seed_same_episode_different_seed_different_start():
 def test_teleport_fires_once_when_localised_and_path_skips_the_jump():
     c = make_controller("greedy", scene=SCENE)
     target = (0.0, -0.2, 0.1)
-    r = run_episode(c, SCENE, [-0.2, 0.2, 0.1], np.random.default_rng(2), init="perfect",
-                    n_particles=100, time_budget=3.0,
+    r = run_episode(c, SCENE, [-0.2, 0.2, 0.1], np.random.default_rng(2), arm="point",
+                    init="perfect", n_particles=100, time_budget=3.0,
                     teleport=Teleport(target, below=0.01, min_time=1.0))
     tr = r.trajectory
     assert int(tr["teleported"].sum()) == 1
@@ -176,8 +176,8 @@ def test_failure_reasons():
     assert failure_reason(base) == "wandering"
     # a budget-limited run in the air has a reason and a place
     c = make_controller("greedy", scene=SCENE)
-    r = run_episode(c, SCENE, [0.0, 0.0, 0.2], np.random.default_rng(4), init="perfect",
-                    n_particles=60, time_budget=0.5)
+    r = run_episode(c, SCENE, [0.0, 0.0, 0.2], np.random.default_rng(4), arm="point",
+                    init="perfect", n_particles=60, time_budget=0.5)
     assert r.summary["failure"] == "wandering" and r.summary["end_place"] == "air"
 
 

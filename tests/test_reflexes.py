@@ -99,7 +99,7 @@ def test_blocked_heads_for_the_goal_when_the_arm_is_held_back():
                         reflexes=["lift", blocked, "descend", "return"])
     wall = SCENE.workspace.lo[0]
     start = [wall + 0.02, 0.0, 0.15]
-    r = run_episode(c, SCENE, start, np.random.default_rng(0), init="perfect",
+    r = run_episode(c, SCENE, start, np.random.default_rng(0), arm="point", init="perfect",
                     n_particles=50, time_budget=3.0, belief_every=1)
     tr = r.trajectory
     mode = tr["mode"].to_numpy()
@@ -128,7 +128,7 @@ def test_blocked_heads_for_the_goal_when_the_arm_is_held_back():
                                         "on_top": False}]
     # without it: never blocked
     c0 = make_controller("gmr", model=model, scene=SCENE, reflexes=["lift", "descend", "return"])
-    r0 = run_episode(c0, SCENE, start, np.random.default_rng(0), init="perfect",
+    r0 = run_episode(c0, SCENE, start, np.random.default_rng(0), arm="point", init="perfect",
                      n_particles=50, time_budget=2.0, belief_every=1)
     assert (r0.trajectory["mode"] == "gmr").all() and "blocked" not in r0.summary["reflexes"]
 
@@ -307,8 +307,8 @@ def test_greedy_with_and_without_reflexes():
     for reflexes in (None, "all"):
         c = make_controller("greedy", scene=SCENE, reflexes=reflexes)
         assert isinstance(c, ReflexArbiter) == (reflexes == "all")
-        runs[reflexes] = run_episode(c, SCENE, start, np.random.default_rng(0), init="perfect",
-                                     n_particles=200, time_budget=15.0)
+        runs[reflexes] = run_episode(c, SCENE, start, np.random.default_rng(0), arm="point",
+                                     init="perfect", n_particles=200, time_budget=15.0)
     bare, wrapped = runs[None], runs["all"]
     tr = bare.trajectory
     pressed = (tr["contact_force"] > 0) & (tr["x"] < SCENE.table.lo[0])
@@ -334,7 +334,7 @@ def test_hybrid_counts_and_runs_only_the_lifts_it_makes():
     towards = np.array([1.0, 0.35, 0.0]) / np.linalg.norm([1.0, 0.35, 0.0])
     c = make_controller("hybrid", model=_one_component_policy(towards), scene=SCENE,
                         reflexes=["lift"])  # (the return reflex would act before greedy)
-    r = run_episode(c, SCENE, _beside_the_near_face(), np.random.default_rng(0),
+    r = run_episode(c, SCENE, _beside_the_near_face(), np.random.default_rng(0), arm="point",
                     init="perfect", n_particles=200, time_budget=15.0)
     tr = r.trajectory
     modes = tr["mode"].to_numpy()
@@ -389,7 +389,7 @@ def test_rollout_records_the_reflexes_in_its_config_and_summaries(tmp_path):
 
     out = tmp_path / "runs"
     table = run_rollouts(None, "greedy", 1, out, scene=SCENE, start=_beside_the_near_face(),
-                         controller_params={"reflexes": ["lift"]},
+                         arm="point", controller_params={"reflexes": ["lift"]},
                          episode={"n_particles": 100, "time_budget": 8.0, "init": "perfect"},
                          plot=False)
     assert table["reflex_lift_activations"].iloc[0] >= 1

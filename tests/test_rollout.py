@@ -40,11 +40,14 @@ def test_rollout_directory_layout_and_contents(tmp_path):
 
 
 def test_runs_do_not_depend_on_the_number_of_workers(tmp_path):
-    a = run_rollouts(None, "greedy", 2, tmp_path / "a", seed=9, workers=1, episode=FAST)
-    b = run_rollouts(None, "greedy", 2, tmp_path / "b", seed=9, workers=2, episode=FAST)
+    a = run_rollouts(None, "greedy", 2, tmp_path / "a", seed=9, workers=1, arm="point",
+                     episode=FAST)
+    b = run_rollouts(None, "greedy", 2, tmp_path / "b", seed=9, workers=2, arm="point",
+                     episode=FAST)
     cols = ["start_x", "start_y", "start_z", "path_length", "final_error", "end_x"]
     np.testing.assert_array_equal(a[cols].to_numpy(), b[cols].to_numpy())
-    c = run_rollouts(None, "greedy", 2, tmp_path / "c", seed=10, workers=1, episode=FAST)
+    c = run_rollouts(None, "greedy", 2, tmp_path / "c", seed=10, workers=1, arm="point",
+                     episode=FAST)
     assert not np.array_equal(a[cols].to_numpy(), c[cols].to_numpy())
 
 

@@ -123,7 +123,7 @@ def make_tracker(scene: Scene, n_particles: int, rng: np.random.Generator, init:
 
 
 def run_episode(controller: SearchController, scene: Scene, start: Any, rng: np.random.Generator,
-                teleport: Teleport | None = None, *, arm: str | Arm = "point",
+                teleport: Teleport | None = None, *, arm: str | Arm = "wam",
                 n_particles: int = 1000, init: Any = None, time_budget: float = 120.0,
                 control_rate: float = 100.0, belief_every: int = 2,
                 filter_noise: float | None = None, heading: str = "measured",
@@ -146,7 +146,8 @@ def run_episode(controller: SearchController, scene: Scene, start: Any, rng: np.
     teleport : Teleport, optional
         Fault injection.
     arm : "point", "wam", or an Arm
-        The embodiment.
+        The embodiment: the simulated WAM by default, as ``blindsearch rollout --arm`` and
+        the Gymnasium environment; ``"point"`` is the kinematic probe (fast, for tests).
     n_particles : int
         Particles of the belief filter.
     init : str, Box, StartRegion or (N, 3) array, optional

@@ -8,6 +8,8 @@ Layout (what ``blindsearch view`` reads)::
     DIR/run_000/trajectory.parquet   one row per control period (recorder.TRAJECTORY_COLUMNS)
     DIR/run_000/summary.json         reached, time, path length, final error, reflexes ...
     DIR/run_000/particles.npz        decimated particles (only with record_particles > 0)
+    DIR/model/                       the policy the runs used (model.json + gmm.npz), when
+                                     there is one: a view follows no path out of DIR
 
 Each run is one task ``(index, seed, spec)``: the run's random stream is the index-th child
 of ``numpy.random.SeedSequence(seed)``, so a run's result does not depend on how many
@@ -17,7 +19,6 @@ moved into place at the end (nothing half-written); each file in it is written a
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
@@ -103,7 +104,7 @@ def rollout_task(index: int, seed: np.random.SeedSequence, spec: dict[str, Any]
     teleport = Teleport(**tel) if tel else None
     rng = np.random.default_rng(seed)
     res = run_episode(ctrl, scene, spec["starts"][index], rng, teleport=teleport,
-                      arm=spec.get("arm", "point"), **dict(spec.get("episode") or {}))
+                      arm=spec["arm"], **dict(spec.get("episode") or {}))
     run_dir = Path(spec["dir"]) / f"run_{index:03d}"
     run_dir.mkdir(parents=True, exist_ok=True)
     with atomic_path(run_dir / "trajectory.parquet") as tmp:
@@ -191,7 +192,7 @@ def failure_breakdown(summary: pd.DataFrame) -> pd.DataFrame:
 def run_rollouts(model: Any, controller: str, runs: int, out: str | Path, *,
                  scene: Scene | None = None, start_region: str | None = None,
                  start: Any = None, teleport: dict[str, Any] | None = None, seed: int = 0,
-                 workers: int | None = 1, arm: str = "point",
+                 workers: int | None = 1, arm: str | None = None,
                  controller_params: dict[str, Any] | None = None,
                  episode: dict[str, Any] | None = None, extra_config: dict[str, Any] | None = None,
                  plot: bool = True) -> pd.DataFrame:
@@ -217,7 +218,8 @@ def run_rollouts(model: Any, controller: str, runs: int, out: str | Path, *,
         Root of every run's random stream.
     workers : int
         Processes (1 = this process).
-    arm : "point" or "wam"
+    arm : "wam" or "point", optional
+        Default: "wam" when MuJoCo imports (as ``blindsearch rollout``), else "point".
     controller_params, episode : dict, optional
         Keyword arguments for :func:`make_controller` and :func:`run_episode`.
 
@@ -230,6 +232,10 @@ def run_rollouts(model: Any, controller: str, runs: int, out: str | Path, *,
     from blindsearch.errors import BadInput
 
     scene = scene or Scene.default()
+    if arm is None:
+        from blindsearch.control.arm import default_arm
+
+        arm = default_arm()
     if runs < 1:
         raise BadInput("--runs must be at least 1")
     policy = load_policy(model)
@@ -256,14 +262,20 @@ def run_rollouts(model: Any, controller: str, runs: int, out: str | Path, *,
                      for i in range(runs)]
             plot_trajectories(scene, trajs, summaries, tmp / "trajectories.png",
                               title=controller)
+        from blindsearch.models import PolicyModel, save
+
+        # The model travels with the runs: `blindsearch view` follows no path that a
+        # directory's own files name out of it (a crafted config.json must not make it read
+        # elsewhere), so this copy is what it draws the modes from.
+        kept = isinstance(policy, PolicyModel)
+        if kept:
+            save(policy, tmp / "model")
         write_config(tmp, {
             "command": "rollout", "controller": controller, "controller_config": probe.config(),
             "model": str(model) if isinstance(model, str | Path) else (
                 None if policy is None else "<in memory>"),
-            # Relative to this directory, so that the two moved together (the demo builds
-            # under a temporary name and renames) still find each other.
-            "model_relative": (os.path.relpath(Path(model).resolve(), out.resolve())
-                               if isinstance(model, str | Path) else None),
+            # The copy above, relative to this directory (which may be moved or renamed).
+            "model_relative": "model" if kept else None,
             "model_provenance": None if policy is None else policy.provenance,
             "u_feature": None if policy is None else policy.u_feature,
             "u_bounds": None if policy is None else list(policy.u_bounds),

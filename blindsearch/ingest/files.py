@@ -107,16 +107,12 @@ def read_recording(path: str | Path, body: str | None = None, topic: str | None 
 
 def read_sidecar(path: Path) -> dict[str, Any]:
     """The episode metadata sidecar ``FILE.meta.json`` of ``path`` ({} when there is none)."""
+    from blindsearch.inputs import read_json_object
+
     side = path.with_name(path.name + SIDECAR_SUFFIX)
     if not side.is_file():
         return {}
-    try:
-        data = json.loads(side.read_text())
-    except json.JSONDecodeError as e:
-        raise BadInput(f"invalid JSON ({e.msg})", side, f"line {e.lineno}") from None
-    if not isinstance(data, dict):
-        raise BadInput("expected a JSON object of episode fields", side)
-    return data
+    return read_json_object(side)
 
 
 def _check_out(out: Path, marker: str, what: str) -> None:
@@ -291,10 +287,10 @@ def ingest_files(paths: Sequence[str | Path], out: str | Path,
         "subject": subject, "trial": trial, "start_region": start_region,
         "grid_tol": grid_tol,
     }
-    from blindsearch import __version__
     from blindsearch.outputs import to_jsonable
+    from blindsearch.provenance import stamp
 
-    config_text = json.dumps(to_jsonable({"blindsearch_version": __version__, **config}),
+    config_text = json.dumps(to_jsonable(stamp(config)),
                              indent=2) + "\n"
     return write_dataset(out, episodes, fps=fps, scene=scene,
                          extra_info={"ingest": config}, column_docs=COLUMN_DOCS,

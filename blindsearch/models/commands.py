@@ -17,6 +17,7 @@ from pathlib import Path
 
 from blindsearch.argtypes import unit_or_keyword
 from blindsearch.errors import BadInput
+from blindsearch.provenance import stamp
 
 U_FEATURE_CHOICES = ("H_upper", "sigma_max", "H_lower")
 
@@ -163,18 +164,12 @@ def cmd_fit(args: argparse.Namespace) -> int:
         save(model, tmp)
         write_json(tmp / "fit_report.json", report.to_dict())
         plot_bic(report, tmp / "bic.png")
-        write_json(tmp / "config.json", {"blindsearch_version": _version(), **config})
+        write_json(tmp / "config.json", stamp(config))
     seg = ", ".join(f"{k}={v}" for k, v in report.k_per_segment.items())
     print(f"fitted {report.n_triples} triples: K per segment {seg}; total K {report.total_k}; "
           f"log-likelihood/triple {report.log_likelihood_init:.4f} (init) -> "
           f"{report.log_likelihood_final:.4f}; wrote {args.out}", file=sys.stderr)
     return 0
-
-
-def _version() -> str:
-    from blindsearch import __version__
-
-    return __version__
 
 
 def cmd_import(args: argparse.Namespace) -> int:
@@ -201,7 +196,7 @@ def cmd_import(args: argparse.Namespace) -> int:
         write_json(tmp / "import_report.json",
                    {"n_components": model.n_components, "repairs": model.provenance["repairs"],
                     "u_bounds": list(model.u_bounds), "u_feature": model.u_feature})
-        write_json(tmp / "config.json", {"blindsearch_version": _version(), **config})
+        write_json(tmp / "config.json", stamp(config))
     print(f"imported {model.n_components} components ({len(model.provenance['repairs'])} "
           f"repaired); wrote {args.out}", file=sys.stderr)
     return 0
