@@ -25,6 +25,12 @@ zero variance on U) has its eigenvalues clipped up to ``eig_floor`` (2e-5 by def
 valid component of every published model has exactly that smallest eigenvalue, the
 authors' own regularisation). Each repair raises a :class:`ModelRepairWarning` naming the
 file and the component, and is recorded in the model's provenance.
+
+Limits, checked before a matrix is allocated: each file at most :data:`MAX_FILE_BYTES`
+(16 MiB; the largest published model, ``gmm_used_in_report``, has a 107 kB ``sigma.txt``),
+at most :data:`~blindsearch.models.files.MAX_COMPONENTS` (10,000) components in ``pi`` and
+the columns of ``mu``/``sigma``, and exactly 7 rows (the dimension): parsing stops at the
+8th row, so a file claiming a dimension of a million costs nothing.
 """
 
 from __future__ import annotations
@@ -36,9 +42,11 @@ from pathlib import Path
 import numpy as np
 
 from blindsearch.errors import BadInput
-from blindsearch.models.files import validated_mixture
+from blindsearch.models.files import MAX_COMPONENTS, validated_mixture
 from blindsearch.models.model import DIMS, PolicyModel
 
+#: Largest ASCII matrix file read (10,000 components of 7 x 7 take about 8 MB).
+MAX_FILE_BYTES = 16 * 2**20
 _H_LO = 1.5 * float(np.log(2 * np.pi * np.e)) + 3 * float(np.log(0.003))
 _H_HI = float(np.log(0.9 * 1.1 * 0.38))
 #: Raw-U bounds mapped to [0, 1], per ``u_feature`` (see the module docstring).
@@ -49,17 +57,44 @@ DEFAULT_U_BOUNDS: dict[str, tuple[float, float]] = {
 }
 
 
+#: Largest asymmetry of a covariance, relative to its largest entry, taken as rounding.
+_SYMMETRY_TOL = 1e-6
+
+
 class ModelRepairWarning(UserWarning):
     """A published model had a defect that was repaired on import."""
 
 
-def _read_matrix(path: Path, ndmin: int) -> np.ndarray:
+def _read_matrix(path: Path, ndmin: int, max_rows: int = MAX_COMPONENTS,
+                 max_cols: int = MAX_COMPONENTS, rows_are: str = "components",
+                 cols_are: str = "components") -> np.ndarray:
+    """The ASCII matrix at ``path``, refused before parsing when it could not be a model.
+
+    At most :data:`MAX_FILE_BYTES` are read and at most ``max_rows + 1`` rows parsed, so a
+    file claiming a huge dimension costs nothing; a 1-D file (``pi``) may hold at most
+    ``max_rows`` entries, a 2-D one at most ``max_cols`` columns.
+    """
     if not path.is_file():
         raise BadInput("missing file", path)
+    size = path.stat().st_size
+    if size > MAX_FILE_BYTES:
+        raise BadInput(f"{size} bytes, more than the {MAX_FILE_BYTES} a model file may have "
+                       f"(at most {MAX_COMPONENTS} components)", path)
     try:
-        a = np.loadtxt(path, dtype=np.float64, ndmin=ndmin)
+        with warnings.catch_warnings():  # "blank lines do not count towards max_rows": right
+            warnings.simplefilter("ignore", UserWarning)
+            a = np.loadtxt(path, dtype=np.float64, ndmin=ndmin, max_rows=max_rows + 1)
     except ValueError as e:
         raise BadInput(f"not a numeric ASCII matrix ({str(e).splitlines()[0]})", path) from None
+    if ndmin == 1 and a.size > max_rows:
+        raise BadInput(f"{a.size} entries, more than the {max_rows} {rows_are} a model may "
+                       "have", path, f"entry {max_rows + 1}")
+    if a.ndim == 2 and a.shape[0] > max_rows:
+        raise BadInput(f"more than {max_rows} rows (a model has {max_rows} {rows_are})", path,
+                       f"line {max_rows + 1}")
+    if a.ndim == 2 and a.shape[1] > max_cols:
+        raise BadInput(f"{a.shape[1]} columns, more than the {max_cols} allowed ({cols_are})",
+                       path, "line 1")
     bad = np.argwhere(~np.isfinite(a))
     if bad.size:
         where = (f"line {bad[0][0] + 1}" if a.ndim == 2 else f"entry {bad[0][0] + 1}")
@@ -108,11 +143,25 @@ def import_chambrier(directory: str | Path, u_bounds: tuple[float, float] | None
     Raises
     ------
     BadInput
-        Missing files, unparsable numbers, inconsistent shapes, negative priors.
+        Missing files, unparsable numbers, inconsistent shapes, negative priors, a
+        covariance that is not symmetric (beyond rounding, 1e-6 of its largest entry), a
+        non-positive ``eig_floor``.
+
+    Warns
+    -----
+    ModelRepairWarning
+        For each covariance whose smallest eigenvalue is below ``min_eigenvalue``
+        (negative, zero or barely positive: not positive definite, or too close to it for
+        conditioning): it is replaced by the nearest symmetric matrix, in the Frobenius
+        norm, whose eigenvalues are all at least ``eig_floor`` (its eigenvalues clipped up
+        to ``eig_floor``, the eigenvectors kept). Eigenvalues are only raised, so every
+        direction's variance grows or stays. Recorded in ``provenance["repairs"]``.
     """
     d = Path(directory)
     if not d.is_dir():
         raise BadInput("not a directory", d)
+    if not (np.isfinite(eig_floor) and eig_floor > 0):  # a repair must give a PD matrix
+        raise BadInput(f"eig_floor must be positive, got {eig_floor}", None, "option eig_floor")
 
     def find(stem: str) -> Path:
         for ext in (".txt", ".mat"):
@@ -121,10 +170,13 @@ def import_chambrier(directory: str | Path, u_bounds: tuple[float, float] | None
         return d / f"{stem}.txt"
 
     p_pi, p_mu, p_sigma = find("pi"), find("mu"), find("sigma")
+    dim = len(DIMS)
     pi = _read_matrix(p_pi, 1).reshape(-1)
-    mu = _read_matrix(p_mu, 2)
-    sigma = _read_matrix(p_sigma, 2)
-    k, dim = pi.shape[0], len(DIMS)
+    mu = _read_matrix(p_mu, 2, max_rows=dim, rows_are="dimensions",
+                      cols_are="one per component")
+    sigma = _read_matrix(p_sigma, 2, max_rows=dim, max_cols=dim * MAX_COMPONENTS,
+                         rows_are="dimensions", cols_are=f"{dim} per component")
+    k = pi.shape[0]
     if mu.shape != (dim, k):
         raise BadInput(f"expected {dim} x {k} (dims x components, K from pi), got "
                        f"{mu.shape[0]} x {mu.shape[1]}", p_mu)
@@ -143,6 +195,11 @@ def import_chambrier(directory: str | Path, u_bounds: tuple[float, float] | None
     for c in range(k):
         ev = np.linalg.eigvalsh(0.5 * (cov[c] + cov[c].T))
         asym = float(np.abs(cov[c] - cov[c].T).max())
+        if asym > _SYMMETRY_TOL * float(np.abs(cov[c]).max()):
+            # Not rounding (the published files are symmetric to 1e-30): a wrong layout or
+            # a corrupted file, which averaging with the transpose would hide.
+            raise BadInput(f"component {c} (0-based) is not symmetric (max |S - S^T| = "
+                           f"{asym:.3g})", p_sigma, f"columns {dim * c + 1}-{dim * c + dim}")
         if ev[0] < min_eigenvalue:
             cov[c], ev = repair_covariance(cov[c], eig_floor)
             n_clipped = int(np.sum(ev < eig_floor))

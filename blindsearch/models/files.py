@@ -21,19 +21,29 @@ Loading validates everything a controller relies on: JSON syntax and fields, arr
 presence, shapes, dtypes, finiteness, weights summing to one, symmetric and positive
 definite covariances; any failure is a :class:`~blindsearch.errors.BadInput` naming the
 file and the field (and the component).
+
+Limits, checked before anything is allocated from what a file claims: at most
+:data:`MAX_COMPONENTS` (10,000) components, in the header's ``n_components`` and in the
+arrays' ``.npy`` headers (shapes and dtypes are read from those headers, and checked against
+each other and the header, before any array data is read); a header of at most
+:data:`MAX_HEADER_BYTES` (16 MiB) and arrays of at most :data:`MAX_ARRAYS_BYTES` (64 MiB;
+10,000 components take 4.6 MB); the arrays must be a regular file beside the header (a
+link to outside the model's directory is refused); object arrays are refused without
+being unpickled.
 """
 
 from __future__ import annotations
 
 import hashlib
 import io
-import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from blindsearch.errors import BadInput
+from blindsearch.inputs import read_json_object
 from blindsearch.models.mixture import GaussianMixture
 from blindsearch.models.model import DIMS, U_FEATURES, PolicyModel
 from blindsearch.outputs import atomic_write_bytes, to_jsonable, write_json
@@ -43,15 +53,18 @@ FORMAT_VERSION = 1
 HEADER_NAME = "model.json"
 ARRAYS_NAME = "gmm.npz"
 _ARRAYS = ("weights", "means", "covariances")
+#: Most mixture components a model file may hold (the fits use tens).
+MAX_COMPONENTS = 10_000
+#: Largest ``model.json`` read (its provenance included).
+MAX_HEADER_BYTES = 16 * 2**20
+#: Largest ``gmm.npz`` read.
+MAX_ARRAYS_BYTES = 64 * 2**20
 
 
 def _software() -> dict[str, str]:
-    import sklearn
+    from blindsearch.provenance import git_commit, software_versions
 
-    from blindsearch import __version__
-
-    return {"blindsearch": __version__, "numpy": np.__version__,
-            "scikit-learn": sklearn.__version__}
+    return {**software_versions(), "git_commit": git_commit() or "unknown"}
 
 
 def _paths(path: str | Path, for_writing: bool) -> tuple[Path, Path]:
@@ -142,14 +155,8 @@ def load(path: str | Path) -> PolicyModel:
     header_path, _ = _paths(path, for_writing=False)
     if not header_path.is_file():
         raise BadInput("no model header here", header_path)
-    try:
-        header = json.loads(header_path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as e:
-        raise BadInput(f"invalid JSON: {e.msg}", header_path, f"line {e.lineno}") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise BadInput(f"cannot read: {e}", header_path) from None
-    if not isinstance(header, dict):
-        raise BadInput("header is not a JSON object", header_path)
+    _check_size(header_path, MAX_HEADER_BYTES, "a model header")
+    header = read_json_object(header_path, MAX_HEADER_BYTES)
     if header.get("format") != FORMAT:
         raise BadInput(f"not a {FORMAT} file", header_path, "field 'format'")
     version = _field(header, "format_version", header_path, int)
@@ -177,12 +184,26 @@ def load(path: str | Path) -> PolicyModel:
     provenance = header.get("provenance", {})
     if not isinstance(provenance, dict):
         raise BadInput("must be an object", header_path, "field 'provenance'")
+    n_components = header.get("n_components")
+    if n_components is not None and (not isinstance(n_components, int)
+                                     or isinstance(n_components, bool)
+                                     or not 1 <= n_components <= MAX_COMPONENTS):
+        raise BadInput(f"must be a whole number from 1 to {MAX_COMPONENTS}, got "
+                       f"{n_components!r}", header_path, "field 'n_components'")
     arrays = _field(header, "arrays", header_path, dict)
     name = arrays.get("file")
     if not isinstance(name, str) or "/" in name or "\\" in name or name in ("", ".", ".."):
         raise BadInput("must name a file beside the header", header_path, "field 'arrays.file'")
     arrays_path = header_path.parent / name
+    # The name has no separator, but the file may be a link: it must not lead out of the
+    # model's directory, nor to a device or a pipe (read_bytes would never end).
+    if not arrays_path.resolve().is_relative_to(header_path.parent.resolve()):
+        raise BadInput(f"{name!r} is a link to outside the model's directory", header_path,
+                       "field 'arrays.file'")
+    if arrays_path.exists() and not arrays_path.is_file():
+        raise BadInput("not a regular file", arrays_path)
     try:
+        _check_size(arrays_path, MAX_ARRAYS_BYTES, "a model's arrays")
         raw = arrays_path.read_bytes()
     except OSError as e:
         raise BadInput(f"cannot read the arrays: {e.strerror or e}", arrays_path) from None
@@ -190,15 +211,87 @@ def load(path: str | Path) -> PolicyModel:
     if digest is not None and hashlib.sha256(raw).hexdigest() != digest:
         raise BadInput("arrays do not match the header's SHA-256 (mixed-up or modified files)",
                        arrays_path)
+    k = _check_array_headers(npz_array_headers(raw, arrays_path), arrays_path)
+    if n_components is not None and n_components != k:
+        raise BadInput(f"header says {n_components} components, arrays hold {k}", header_path,
+                       "field 'n_components'")
     arr = _read_arrays(raw, arrays_path)
-    n_components = header.get("n_components")
-    if n_components is not None and n_components != arr["weights"].shape[0]:
-        raise BadInput(f"header says {n_components} components, arrays hold "
-                       f"{arr['weights'].shape[0]}", header_path, "field 'n_components'")
     gmm = validated_mixture(arr["weights"], arr["means"], arr["covariances"], arrays_path)
     return PolicyModel(gmm=gmm, u_feature=u_feature, u_bounds=(u_bounds[0], u_bounds[1]),
                        dims=tuple(dims), scene_name=scene_name, provenance=provenance,
                        u_floor=None if u_floor is None else float(u_floor))
+
+
+def _check_size(path: Path, limit: int, what: str) -> None:
+    size = path.stat().st_size
+    if size > limit:
+        raise BadInput(f"{size} bytes, more than the {limit} {what} may have", path)
+
+
+def npz_array_headers(source: bytes | str | Path, path: str | Path
+                      ) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """Shape and dtype of every array in an ``.npz``, from the ``.npy`` headers only.
+
+    No array data is read, so a file claiming a huge shape costs nothing: check the
+    result before :func:`numpy.load` allocates.
+
+    Parameters
+    ----------
+    source : bytes or path
+        The ``.npz`` file's bytes, or its path.
+    path : path
+        The file, for the message of the :class:`BadInput` raised for anything that is not
+        a valid ``.npz`` (or holds an ``.npy`` format version other than 1.0 and 2.0).
+    """
+    out = {}
+    try:
+        with zipfile.ZipFile(io.BytesIO(source) if isinstance(source, bytes) else source) as zf:
+            for info in zf.infolist():
+                if not info.filename.endswith(".npy"):
+                    continue
+                key = info.filename[:-4]
+                with zf.open(info) as fh:
+                    version = np.lib.format.read_magic(fh)
+                    if version == (1, 0):
+                        shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+                    elif version == (2, 0):
+                        shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+                    else:
+                        raise BadInput(f"unsupported .npy format version {version}", path,
+                                       f"field '{key}'")
+                out[key] = (tuple(int(n) for n in shape), dtype)
+    except BadInput:
+        raise
+    except Exception as e:  # noqa: BLE001 - zip/npy format errors of every kind
+        raise BadInput(f"not a valid .npz file ({type(e).__name__}: {e})", path) from None
+    return out
+
+
+def _check_array_headers(heads: dict[str, tuple[tuple[int, ...], np.dtype]], path: Path,
+                         n_dims: int = len(DIMS)) -> int:
+    """Presence, dtype and shape of the three arrays from their headers; returns K."""
+    missing = [k for k in _ARRAYS if k not in heads]
+    if missing:
+        raise BadInput("missing array", path, f"field '{missing[0]}'")
+    for name in _ARRAYS:
+        dtype = heads[name][1]
+        if dtype.hasobject:
+            raise BadInput("object arrays are not allowed", path, f"field '{name}'")
+        if dtype.kind not in "fiu":
+            raise BadInput(f"must be numeric, got dtype {dtype}", path, f"field '{name}'")
+    w_shape = heads["weights"][0]
+    if len(w_shape) != 1 or w_shape[0] == 0:
+        raise BadInput(f"must be a non-empty 1-D array, got shape {w_shape}", path,
+                       "field 'weights'")
+    k = w_shape[0]
+    if k > MAX_COMPONENTS:
+        raise BadInput(f"{k} components, more than the {MAX_COMPONENTS} allowed", path,
+                       "field 'weights'")
+    for name, want in (("means", (k, n_dims)), ("covariances", (k, n_dims, n_dims))):
+        if heads[name][0] != want:
+            raise BadInput(f"must have shape {want}, got {heads[name][0]}", path,
+                           f"field '{name}'")
+    return k
 
 
 def _read_arrays(raw: bytes, path: Path) -> dict[str, np.ndarray]:
@@ -241,6 +334,9 @@ def validated_mixture(weights: np.ndarray, means: np.ndarray, covariances: np.nd
         raise BadInput(f"must be a non-empty 1-D array, got shape {w.shape}", path,
                        "field 'weights'")
     k = w.shape[0]
+    if k > MAX_COMPONENTS:
+        raise BadInput(f"{k} components, more than the {MAX_COMPONENTS} allowed", path,
+                       "field 'weights'")
     if mu.shape != (k, n_dims):
         raise BadInput(f"must have shape {(k, n_dims)}, got {mu.shape}", path, "field 'means'")
     if cov.shape != (k, n_dims, n_dims):

@@ -12,11 +12,15 @@ one episode shown, exactly as ``blindsearch belief`` ran it (``blindsearch.belie
 * the initial belief is the episode's start region (``init = "region"``), else the
   workspace; motion = the tracked displacement between consecutive valid frames, the
   first frame an update without motion; sensation = the map's at the tracked position.
+
+The configuration is a file, so what it claims is checked before anything is allocated:
+``params.n_particles`` from 1 to :data:`MAX_REPLAY_PARTICLES` (1,000,000), ``seed`` a
+whole number from 0 to 2**128.
 """
 
 from __future__ import annotations
 
-import json
+import hashlib
 from pathlib import Path
 from typing import Any
 
@@ -24,8 +28,12 @@ import numpy as np
 import pandas as pd
 
 from blindsearch.errors import BadInput
+from blindsearch.inputs import read_json_object
 from blindsearch.scene import Scene, StartRegion
 from blindsearch.viz.shapes import PackedMixtures, PackedParticles, decimate_indices
+
+#: Most particles a replay allocates (``params.n_particles`` of the triples' config).
+MAX_REPLAY_PARTICLES = 1_000_000
 
 
 def read_triples_config(triples: str | Path) -> dict[str, Any]:
@@ -34,10 +42,14 @@ def read_triples_config(triples: str | Path) -> dict[str, Any]:
     if not path.is_file():
         raise BadInput("no configuration beside the triples file (needed to re-run the "
                        "filter; use --no-particles for the summaries only)", path)
-    try:
-        cfg = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise BadInput(f"invalid JSON ({e.msg})", path, f"line {e.lineno}") from None
+    cfg = read_json_object(path)
+    want = cfg.get("output_sha256")
+    if isinstance(want, str) and Path(triples).is_file():
+        with open(triples, "rb") as f:
+            if hashlib.file_digest(f, "sha256").hexdigest() != want:
+                raise BadInput("is not the configuration of these triples (their SHA-256 "
+                               "differs: a belief run interrupted between its two files?)",
+                               path, "field 'output_sha256'")
     if "seed" not in cfg or not isinstance(cfg.get("params", {}), dict):
         raise BadInput("missing 'seed' or 'params'", path)
     return cfg
@@ -87,6 +99,12 @@ def replay_episode(frames: pd.DataFrame, scene: Scene, triples: str | Path, epis
     except TypeError as e:
         raise BadInput(f"unknown reconstruction setting ({e})",
                        str(triples) + ".config.json", "params") from None
+    # Sizes from a file are checked before the tracker allocates its particles.
+    for name, v, lo, hi in (("params.n_particles", p.n_particles, 1, MAX_REPLAY_PARTICLES),
+                            ("seed", cfg["seed"], 0, 2**128)):
+        if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
+            raise BadInput(f"must be a whole number from {lo} to {hi}, got {v!r}",
+                           str(triples) + ".config.json", f"field '{name}'")
     rng = np.random.default_rng(np.random.SeedSequence(int(cfg["seed"]),
                                                        spawn_key=(int(episode),)))
     valid = frames["valid"].to_numpy(bool) if "valid" in frames else np.ones(len(frames), bool)

@@ -30,17 +30,27 @@ Mode directions are not stored in the trajectory (only their weights, ``mode_wei
 they are the policy mixture's conditional means at (x̂, U), recomputed from the model
 (``--model``, or the ``model`` path in the rollout's ``config.json``). Without a model
 only the commanded velocity is drawn.
+
+What the directory's own files name is not trusted: a path read from ``config.json``
+(``model_relative``, ``model``, a ``scene`` path) is followed only when it resolves inside
+the rollout directory (``blindsearch rollout`` keeps a copy of its model there, in
+``model/``); one that leads outside is refused with :class:`~blindsearch.errors.BadInput`
+(pass the model explicitly instead). Runs, trajectories, summaries and particle files that
+are links to outside the directory are refused too. Sizes are checked before reading: a
+trajectory of at most :data:`MAX_TRAJECTORY_ROWS` rows (from the Parquet footer), JSON files
+of at most :data:`MAX_JSON_BYTES`, particle arrays of at most :data:`MAX_PARTICLES_BYTES` in
+all (from their ``.npy`` headers, object arrays refused).
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
+import pyarrow.parquet as pq
 
 from blindsearch.errors import BadInput
 from blindsearch.scene import FEATURES, Scene
@@ -55,6 +65,10 @@ from blindsearch.viz.shapes import PackedParticles, decimate_indices
 
 MODE_ARROW_LENGTH = 0.04
 COMMAND_SCALE = 0.5  # arrow length per m/s of commanded velocity (s)
+#: Limits on what a rollout directory's files may claim (see the module docstring).
+MAX_TRAJECTORY_ROWS = 10_000_000
+MAX_JSON_BYTES = 64 * 2**20
+MAX_PARTICLES_BYTES = 2 * 2**30
 
 
 @dataclass
@@ -84,12 +98,21 @@ def read_rollouts(path: str | Path, load_particles: bool = True
         sorted(d.parent for d in p.glob("run_*/trajectory.parquet"))
     if not run_dirs:
         raise BadInput("not a rollout directory (no run_*/trajectory.parquet)", p)
-    cfg_path = (p / "config.json") if (p / "config.json").is_file() else \
-        (p.parent / "config.json")
+    cfg_path = _config_path(p)
+    if cfg_path.is_file():
+        _check_inside(cfg_path, cfg_path.parent)
     config = _read_json(cfg_path) if cfg_path.is_file() else {}
     runs = []
     for d in run_dirs:
         tp = d / "trajectory.parquet"
+        for f in (d, tp, d / "summary.json", d / "particles.npz"):
+            _check_inside(f, p)
+        try:
+            n_rows = pq.read_metadata(tp).num_rows
+        except Exception as e:  # noqa: BLE001 - any unreadable file is bad input
+            raise BadInput(f"cannot read trajectory ({e})", tp) from None
+        if n_rows > MAX_TRAJECTORY_ROWS:
+            raise BadInput(f"{n_rows} rows, more than the {MAX_TRAJECTORY_ROWS} allowed", tp)
         try:
             traj = pd.read_parquet(tp)
         except Exception as e:  # noqa: BLE001 - any unreadable file is bad input
@@ -97,10 +120,19 @@ def read_rollouts(path: str | Path, load_particles: bool = True
         missing = [c for c in ("t", "x", "y", "z") if c not in traj]
         if missing:
             raise BadInput(f"missing columns {missing}", tp)
+        if traj.empty:
+            raise BadInput("no rows (an empty trajectory)", tp)
+        for c in traj.columns:
+            # Every column the view plots is numbers; 'mode' (text) and 'mode_weights'
+            # (lists) are the only others a rollout writes.
+            if c not in ("mode", "mode_weights") and not (
+                    pd.api.types.is_numeric_dtype(traj[c]) or pd.api.types.is_bool_dtype(traj[c])):
+                raise BadInput(f"must be numbers, got {traj[c].dtype}", tp, f"column '{c}'")
         summary = _read_json(d / "summary.json") if (d / "summary.json").is_file() else {}
         parts = None
         pp = d / "particles.npz"
         if load_particles and pp.is_file():
+            _check_particles_headers(pp)
             try:
                 with np.load(pp, allow_pickle=False) as z:
                     parts = {k: z[k] for k in z.files}
@@ -114,10 +146,43 @@ def read_rollouts(path: str | Path, load_particles: bool = True
 
 
 def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise BadInput(f"invalid JSON ({e.msg})", path, f"line {e.lineno}") from None
+    from blindsearch.inputs import read_json_object
+
+    return read_json_object(path, MAX_JSON_BYTES)
+
+
+def _config_path(p: Path) -> Path:
+    """The rollout's ``config.json``: in ``p``, or beside it when ``p`` is one run."""
+    return (p / "config.json") if (p / "config.json").is_file() else (p.parent / "config.json")
+
+
+def _check_inside(path: Path, root: Path, source: Path | None = None,
+                  field: str | None = None) -> None:
+    """BadInput unless ``path`` (links followed) lies inside the directory ``root``.
+
+    ``source`` and ``field``: the file and the field that named ``path``, for the message.
+    """
+    if path.resolve().is_relative_to(root.resolve()):
+        return
+    if source is None:
+        raise BadInput(f"a link to outside the rollout directory {str(root)!r}", path)
+    raise BadInput(f"{str(path)!r} is outside the rollout directory (paths read from its "
+                   "files are only followed inside it; give the file explicitly, e.g. "
+                   "--model)", source, f"field '{field}'")
+
+
+def _check_particles_headers(pp: Path) -> None:
+    """The particle arrays' dtypes and sizes from their ``.npy`` headers, before reading."""
+    from blindsearch.models.files import npz_array_headers
+
+    total = 0
+    for k, (shape, dtype) in npz_array_headers(pp, pp).items():
+        if dtype.hasobject:
+            raise BadInput("object arrays are not allowed", pp, f"field '{k}'")
+        total += int(np.prod(shape, dtype=object)) * dtype.itemsize
+        if total > MAX_PARTICLES_BYTES:
+            raise BadInput(f"the arrays claim more than the {MAX_PARTICLES_BYTES} bytes "
+                           "allowed", pp, f"field '{k}'")
 
 
 @dataclass(frozen=True)
@@ -374,16 +439,20 @@ def _log_events(rec: Any, data: RolloutData) -> None:
                                                     level=levels))
 
 
-def _model_from_config(config: dict[str, Any], base: Path) -> Any:
-    cands = []
-    rel = config.get("model_relative")  # survives moving the two together
-    if isinstance(rel, str) and rel:
-        cands.append(base / rel)
-    ref = config.get("model")
-    if isinstance(ref, str) and ref:
-        cands += [Path(ref), base / ref]
-    for cand in cands:
+def _model_from_config(config: dict[str, Any], base: Path, cfg_path: Path) -> Any:
+    """The model ``config.json`` names, relative to its directory ``base`` and inside it.
+
+    ``model_relative`` first (``blindsearch rollout`` keeps a copy of the model in
+    ``base/model``), then ``model``. A path that does not exist is passed over (no modes
+    drawn, as before); one that exists outside ``base`` is refused.
+    """
+    for key in ("model_relative", "model"):
+        ref = config.get(key)
+        if not isinstance(ref, str) or not ref or "\0" in ref:
+            continue
+        cand = base / ref  # an absolute path stays absolute, and is then outside
         if cand.exists():
+            _check_inside(cand, base, cfg_path, key)
             return _load_model(cand)
     return None
 
@@ -396,14 +465,15 @@ def _load_model(path: str | Path) -> Any:
     return load(path)
 
 
-def _scene_from_config(config: dict[str, Any], scene: Scene | None) -> Scene:
+def _scene_from_config(config: dict[str, Any], scene: Scene | None, cfg_path: Path) -> Scene:
     if scene is not None:
         return scene
     s = config.get("scene")
     if isinstance(s, dict) and "table" in s:
-        return Scene.from_dict(s, source="rollout config.json")
-    if isinstance(s, str) and s and Path(s).is_file():
-        return Scene.load(s)
+        return Scene.from_dict(s, source=str(cfg_path))
+    if isinstance(s, str) and s and "\0" not in s and (cfg_path.parent / s).is_file():
+        _check_inside(cfg_path.parent / s, cfg_path.parent, cfg_path, "scene")
+        return Scene.load(cfg_path.parent / s)
     return Scene.default()
 
 
@@ -420,8 +490,9 @@ def record_rollout(rollout_dir: str | Path, out: str | Path, *, run: int = 0,
     run : int
         Which run is animated (all runs' paths are drawn as a static overview).
     model : PolicyModel or path, optional
-        The policy model, for the modes' directions; default the ``model`` of the rollout's
-        ``config.json`` when that path exists.
+        The policy model, for the modes' directions; default the ``model_relative`` (else
+        ``model``) of the rollout's ``config.json`` when that path exists, which must then
+        be inside the rollout directory (:class:`BadInput` otherwise).
     scene : Scene, optional
         Default: the rollout config's ``scene``, else :meth:`Scene.default`.
     particles_every, max_particles : int
@@ -438,11 +509,12 @@ def record_rollout(rollout_dir: str | Path, out: str | Path, *, run: int = 0,
     if not 0 <= run < len(runs):
         raise BadInput(f"run {run} out of range (the directory has {len(runs)})", rollout_dir,
                        "--episode")
+    cfg_path = _config_path(Path(rollout_dir))
     if model is None:
-        model = _model_from_config(config, Path(rollout_dir))
+        model = _model_from_config(config, cfg_path.parent, cfg_path)
     elif isinstance(model, str | Path):
         model = _load_model(model)
-    scene = _scene_from_config(config, scene)
+    scene = _scene_from_config(config, scene, cfg_path)
     probe = config.get("probe_length", (config.get("arm_params") or {}).get("probe_length"))
     data = rollout_data(runs[run], scene, model=model, particles_every=particles_every,
                         max_particles=max_particles, min_weight=min_weight, others=runs,
