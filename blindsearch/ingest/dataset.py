@@ -17,11 +17,25 @@ its row group only, so a large dataset is never loaded whole to look at one epis
 
 In memory an episode is a :class:`pandas.DataFrame` with ``t`` (the stored ``timestamp``),
 ``x, y, z``, ``valid`` and every extra column the source had.
+
+Opening a dataset checks what its files claim before anything is allocated from it, and
+refuses with :class:`~blindsearch.errors.BadInput` (naming the file and the field):
+
+* ``meta/info.json`` of at most :data:`MAX_INFO_BYTES` (64 MiB), a JSON object; its
+  ``total_episodes`` / ``total_frames``, when present, whole numbers within the limits
+  below that agree with the episode table;
+* ``meta/episodes.parquet`` of at most :data:`MAX_EPISODES` (1,000,000) rows (from the
+  Parquet footer, before the table is read); integer ``length`` of 0 to
+  :data:`MAX_EPISODE_FRAMES` (10,000,000) frames, integer ``row_group`` >= 0; in all at
+  most :data:`MAX_TOTAL_FRAMES` (10^9) frames;
+* every ``data_file`` a relative path inside the dataset directory: no absolute path, no
+  ``..``, and no link that resolves outside the directory;
+* when an episode is read, its ``row_group`` must exist in its data file and hold exactly
+  ``length`` rows (checked from the footer, before the row group is read).
 """
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,12 +47,18 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from blindsearch.errors import BadInput
+from blindsearch.inputs import read_json_object
 from blindsearch.outputs import atomic_directory, write_json
 from blindsearch.scene import Scene
 
 FORMAT = "blindsearch-dataset"
 FORMAT_VERSION = 1
 EPISODES_PER_FILE = 500
+#: Limits on what a dataset's files may claim (see the module docstring).
+MAX_INFO_BYTES = 64 * 2**20
+MAX_EPISODES = 1_000_000
+MAX_EPISODE_FRAMES = 10_000_000
+MAX_TOTAL_FRAMES = 1_000_000_000
 
 REQUIRED_FRAME_COLUMNS = ("t", "x", "y", "z", "valid")
 QUATERNION_COLUMNS = ("qx", "qy", "qz", "qw")
@@ -193,26 +213,99 @@ class Dataset:
             raise BadInput("not a dataset directory", self.path)
         if not info_path.is_file():
             raise BadInput("not a blindsearch dataset (no meta/info.json)", self.path)
-        try:
-            self.info: dict[str, Any] = json.loads(info_path.read_text())
-        except json.JSONDecodeError as e:
-            raise BadInput(f"invalid JSON ({e.msg})", info_path, f"line {e.lineno}") from None
+        self.info: dict[str, Any] = read_json_object(info_path, MAX_INFO_BYTES)
         if self.info.get("format") != FORMAT:
             raise BadInput(f"field 'format' is {self.info.get('format')!r}, expected {FORMAT!r}",
                            info_path)
         if self.info.get("format_version") != FORMAT_VERSION:
             raise BadInput(f"unsupported format_version {self.info.get('format_version')!r}",
                            info_path, "field 'format_version'")
+        self._check_info(info_path)
         ep_path = self.path / "meta" / "episodes.parquet"
         try:
+            # The row count from the footer first: the table is read whole.
+            n_rows = pq.read_metadata(ep_path).num_rows
+            if n_rows > MAX_EPISODES:
+                raise BadInput(f"{n_rows} episodes, more than the {MAX_EPISODES} allowed",
+                               ep_path)
             self.episodes: pd.DataFrame = pd.read_parquet(ep_path)
-        except (OSError, pa.ArrowInvalid) as e:
+        except (OSError, ValueError, pa.ArrowException) as e:
             raise BadInput(f"cannot read episode table ({e})", ep_path) from None
         for c in ("episode_index", "length", "data_file", "row_group"):
             if c not in self.episodes:
                 raise BadInput(f"missing column '{c}'", ep_path)
         self._scene: Scene | None = None
         self._files: dict[str, pq.ParquetFile] = {}
+        self._data_paths = self._check_episode_table(ep_path, info_path)
+
+    def _check_info(self, info_path: Path) -> None:
+        """The fields of ``info.json`` that readers use: checked once, here."""
+        fps = self.info.get("fps")
+        if isinstance(fps, bool) or not isinstance(fps, int | float) or not 0 < fps < 1e6:
+            raise BadInput(f"must be a frame rate in Hz (0 to 1e6), got {fps!r}", info_path,
+                           "field 'fps'")
+        for key in ("scene", "columns"):
+            if not isinstance(self.info.get(key, {}), dict):
+                raise BadInput(f"must be a JSON object, got {self.info[key]!r:.40}", info_path,
+                               f"field '{key}'")
+        if "scene" not in self.info:
+            raise BadInput("missing (the scene the positions refer to)", info_path,
+                           "field 'scene'")
+
+    def _check_episode_table(self, ep_path: Path, info_path: Path) -> dict[str, Path]:
+        """Counts and data-file names of the episode table (see the module docstring)."""
+        ep = self.episodes
+
+        def where(i: int, field: str) -> str:
+            return f"episode {ep['episode_index'].iloc[i]}, field '{field}'"
+
+        for c in ("episode_index", "length", "row_group"):
+            if not pd.api.types.is_integer_dtype(ep[c]) or ep[c].isna().any():
+                raise BadInput(f"must be integers, got {ep[c].dtype}", ep_path, f"field '{c}'")
+        length = ep["length"].to_numpy(np.int64)
+        bad = np.flatnonzero((length < 0) | (length > MAX_EPISODE_FRAMES))
+        if bad.size:
+            raise BadInput(f"{length[bad[0]]} frames: must be 0 to {MAX_EPISODE_FRAMES}",
+                           ep_path, where(int(bad[0]), "length"))
+        bad = np.flatnonzero(ep["row_group"].to_numpy(np.int64) < 0)
+        if bad.size:
+            raise BadInput("must be >= 0", ep_path, where(int(bad[0]), "row_group"))
+        total = int(length.sum())
+        if total > MAX_TOTAL_FRAMES:
+            raise BadInput(f"{total} frames in all, more than the {MAX_TOTAL_FRAMES} allowed",
+                           ep_path, "field 'length'")
+        for key, limit, held in (("total_episodes", MAX_EPISODES, len(ep)),
+                                 ("total_frames", MAX_TOTAL_FRAMES, total)):
+            if key not in self.info:
+                continue
+            v = self.info[key]
+            if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v <= limit:
+                raise BadInput(f"must be a whole number from 0 to {limit}, got {v!r}",
+                               info_path, f"field '{key}'")
+            if v != held:
+                raise BadInput(f"says {v}, but meta/episodes.parquet holds {held}", info_path,
+                               f"field '{key}'")
+        paths: dict[str, Path] = {}
+        root = self.path.resolve()
+        names = ep["data_file"]
+        first: dict[Any, int] = {}
+        for i, v in enumerate(names.tolist()):  # not np.unique: missing names are floats
+            first.setdefault(v if isinstance(v, str) else repr(v), i)
+        for i in first.values():
+            rel = names.iloc[i]
+            # A name from a file is never trusted as a path: it must stay inside the
+            # dataset, also after links are followed.
+            ok = (isinstance(rel, str) and rel and "\0" not in rel and "\\" not in rel
+                  and not Path(rel).is_absolute() and ".." not in Path(rel).parts)
+            if not ok:
+                raise BadInput(f"{rel!r} is not a relative path inside the dataset", ep_path,
+                               where(int(i), "data_file"))
+            full = self.path / rel
+            if not full.resolve().is_relative_to(root):
+                raise BadInput(f"{rel!r} is a link to outside the dataset", ep_path,
+                               where(int(i), "data_file"))
+            paths[rel] = full
+        return paths
 
     def __len__(self) -> int:
         return len(self.episodes)
@@ -231,7 +324,8 @@ class Dataset:
     @property
     def scene(self) -> Scene:
         if self._scene is None:
-            self._scene = Scene.from_dict(self.info["scene"], source=str(self.path))
+            self._scene = Scene.from_dict(self.info["scene"],
+                                          source=str(self.path / "meta" / "info.json"))
         return self._scene
 
     @property
@@ -251,23 +345,56 @@ class Dataset:
 
     def _file(self, rel: str) -> pq.ParquetFile:
         if rel not in self._files:
-            full = self.path / rel
+            full = self._data_paths.get(rel)
+            if full is None:  # only the names the episode table was checked for
+                raise BadInput(f"{rel!r} is not a data file of this dataset", self.path)
             try:
                 self._files[rel] = pq.ParquetFile(full)
-            except (OSError, pa.ArrowInvalid) as e:
+            except (OSError, ValueError, pa.ArrowException) as e:
                 raise BadInput(f"cannot read frames ({e})", full) from None
         return self._files[rel]
 
     def episode(self, i: int) -> pd.DataFrame:
         """Frames of episode ``i``: ``episode_index, frame_index, t, x, y, z, valid, ...``."""
-        row = self.episodes.iloc[self._check(i)]
-        table = self._file(str(row["data_file"])).read_row_group(int(row["row_group"]))
-        df = table.to_pandas().rename(columns={"timestamp": "t"})
+        table = self.episode_table(i)
+        try:
+            df = table.to_pandas().rename(columns={"timestamp": "t"})
+        except (ValueError, pa.ArrowException) as e:  # e.g. damaged pandas metadata
+            row = self.episodes.iloc[self._check(i)]
+            raise BadInput(f"cannot read frames ({type(e).__name__}: {e})",
+                           self.path / str(row["data_file"]),
+                           f"episode {int(row['episode_index'])}") from None
         missing = [c for c in REQUIRED_FRAME_COLUMNS if c not in df]
         if missing:
+            row = self.episodes.iloc[self._check(i)]
             raise BadInput(f"frames lack columns {missing}", self.path / str(row["data_file"]),
                            f"episode {int(row['episode_index'])}")
         return df
+
+    def episode_table(self, i: int, columns: Sequence[str] | None = None) -> pa.Table:
+        """Episode ``i``'s row group (only ``columns``, when given) as stored, checked
+        against the episode table: its data file, row group and length."""
+        row = self.episodes.iloc[self._check(i)]
+        pf = self._file(str(row["data_file"]))
+        rg, length = int(row["row_group"]), int(row["length"])
+        ep_path = self.path / "meta" / "episodes.parquet"
+        where = f"episode {int(row['episode_index'])}"
+        if rg >= pf.metadata.num_row_groups:
+            raise BadInput(f"row group {rg} is beyond its data file's "
+                           f"{pf.metadata.num_row_groups}", ep_path, f"{where}, field 'row_group'")
+        held = pf.metadata.row_group(rg).num_rows
+        if held != length:
+            raise BadInput(f"{length} frames, but its row group in {row['data_file']} holds "
+                           f"{held}", ep_path, f"{where}, field 'length'")
+        data_path = self.path / str(row["data_file"])
+        if columns is not None:
+            absent = [c for c in columns if c not in pf.schema_arrow.names]
+            if absent:
+                raise BadInput(f"frames lack columns {absent}", data_path, where)
+        try:
+            return pf.read_row_group(rg, columns=None if columns is None else list(columns))
+        except (OSError, ValueError, pa.ArrowException) as e:
+            raise BadInput(f"cannot read frames ({e})", data_path, where) from None
 
     def frames(self) -> pd.DataFrame:
         """All frames of all episodes, concatenated."""

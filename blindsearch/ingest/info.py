@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow.parquet as pq
 
 from blindsearch.ingest.dataset import Dataset, read_dataset
 
@@ -39,20 +38,18 @@ def summarize(dataset: Dataset | str | Path) -> dict[str, Any]:
     gap_runs: list[int] = []
     strategies: Counter[str] = Counter()
     episodes_with_gaps = 0
-    for rel, rows in ep.groupby("data_file", sort=False):
-        pf = pq.ParquetFile(ds.path / str(rel))
-        for _, row in rows.iterrows():
-            t = pf.read_row_group(int(row["row_group"]), columns=want)
-            if "valid" in want:
-                invalid = ~t.column("valid").to_numpy(zero_copy_only=False).astype(bool)
-                n_invalid += int(invalid.sum())
-                runs = _runs(invalid)
-                gap_runs.extend(runs.tolist())
-                episodes_with_gaps += bool(len(runs))
-            if "interpolated" in want:
-                n_interp += int(t.column("interpolated").to_numpy(zero_copy_only=False).sum())
-            if "strategy" in want:
-                strategies.update(str(s) for s in t.column("strategy").to_pylist())
+    for i in range(len(ds)):
+        t = ds.episode_table(i, want)
+        if "valid" in want:
+            invalid = ~t.column("valid").to_numpy(zero_copy_only=False).astype(bool)
+            n_invalid += int(invalid.sum())
+            runs = _runs(invalid)
+            gap_runs.extend(runs.tolist())
+            episodes_with_gaps += bool(len(runs))
+        if "interpolated" in want:
+            n_interp += int(t.column("interpolated").to_numpy(zero_copy_only=False).sum())
+        if "strategy" in want:
+            strategies.update(str(s) for s in t.column("strategy").to_pylist())
     n_frames = int(ep["length"].sum())
     durations = ep["duration"].to_numpy(dtype=float) if "duration" in ep else np.zeros(len(ep))
 

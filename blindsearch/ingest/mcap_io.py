@@ -18,6 +18,8 @@ an episode and the episode's subject/trial/start region. Other recorders' files 
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 import struct
@@ -97,6 +99,49 @@ def _number(v: Any, dotted: str, path: Path, where: str) -> float:
     return float(v)
 
 
+def _check_chunks(f: Any, summary: Any, path: Path) -> None:
+    """Decompress every chunk and check its CRC before any message is read.
+
+    The reader decompresses a chunk lazily, deep inside message iteration, and a damaged
+    one surfaces as the compressor's own exception (``zstandard.ZstdError``, lz4's
+    ``RuntimeError``) with no record of where. Reading each chunk here, as the reader
+    would (the chunk index's offset, past the opcode and length), names the chunk. Any
+    exception while decoding untrusted bytes means the chunk is damaged, whatever the
+    library calls it, hence the broad ``except``.
+    """
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Chunk
+    from mcap.stream_reader import get_chunk_data_stream
+
+    for i, index in enumerate(summary.chunk_indexes):
+        where = f"chunk {i} at byte {index.chunk_start_offset}"
+        try:
+            f.seek(index.chunk_start_offset + 1 + 8)
+            chunk = Chunk.read(ReadDataStream(f))
+            get_chunk_data_stream(chunk, validate_crc=True)
+        except Exception as e:  # noqa: BLE001 - see the docstring
+            msg = str(e).splitlines()[0] if str(e) else ""
+            raise BadInput(f"damaged chunk ({type(e).__name__}: {msg})", path, where) from None
+
+
+def _check_ros2_schema(channels: Any, schemas: Any, topic: str, path: Path) -> None:
+    """Parse the channel's ROS 2 message definition before any message is decoded.
+
+    A damaged definition makes ``mcap_ros2``'s parser print to stderr and raise its own
+    exception types; parsing it here, quietly, turns that into one named error.
+    """
+    from mcap_ros2.decoder import DecoderFactory
+
+    ch = next(c for c in channels.values() if c.topic == topic)
+    try:
+        with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
+            DecoderFactory().decoder_for(ch.message_encoding, schemas.get(ch.schema_id))
+    except Exception as e:  # noqa: BLE001 - any failure to parse untrusted text
+        msg = str(e).splitlines()[0][:120] if str(e) else ""
+        raise BadInput(f"damaged ROS 2 message definition ({type(e).__name__}: {msg})", path,
+                       f"schema of topic '{topic}'") from None
+
+
 def read_mcap(path: str | Path, topic: str | None = None) -> Track:
     """Read a hand trajectory from one pose topic of an MCAP file.
 
@@ -143,6 +188,7 @@ def read_mcap(path: str | Path, topic: str | None = None) -> Track:
         if summary is None:
             raise BadInput("MCAP file has no summary section (truncated or still being "
                            "recorded?)", path, f"{size} bytes")
+        _check_chunks(f, summary, path)
         channels = summary.channels
         schemas = summary.schemas
         pose_topics = {c.topic: _kind(c, schemas.get(c.schema_id)) for c in channels.values()}
@@ -165,6 +211,8 @@ def read_mcap(path: str | Path, topic: str | None = None) -> Track:
                            f"({ch.message_encoding}), not {FOXGLOVE_POSE} or {ROS2_POSE}",
                            path, f"topic '{topic}'")
         kind = pose_topics[topic]
+        if kind == "ros2":
+            _check_ros2_schema(channels, schemas, topic, path)
 
         meta_rec: dict[str, str] = {}
         stamps: list[int] = []

@@ -244,8 +244,14 @@ def read_motive_csv(path: str | Path, body: str | None = None, up: str = "y") ->
                        f"{len(data_lines)}", path, f"line {header_line + 1 + len(data_lines)}")
 
     use = [0, 1, *rot_cols, *pos_cols]
-    table = pd.read_csv(io.StringIO("\n".join(data_lines)), header=None, usecols=use,
-                        dtype=str, keep_default_na=False, na_filter=False)
+    try:
+        # Motive quotes nothing: a quote is a character, not the start of a field.
+        table = pd.read_csv(io.StringIO("\n".join(data_lines)), header=None, usecols=use,
+                            dtype=str, keep_default_na=False, na_filter=False,
+                            quoting=csv.QUOTE_NONE)
+    except (pd.errors.ParserError, ValueError) as e:
+        raise BadInput(f"malformed data rows ({str(e).splitlines()[0]})", path,
+                       f"line {header_line + 2}") from None
     names = {0: "Frame", 1: "Time (Seconds)"}
     for g, a in cols:
         names[cols[(g, a)]] = f"{chosen.name} {g} {a}".strip()

@@ -36,6 +36,8 @@ POSITION = ("x", "y", "z")
 QUATERNION = ("qx", "qy", "qz", "qw")
 DEFAULT_MAX_GAP = 0.1
 DEFAULT_GRID_TOL = 0.1
+#: The most frames one episode may have (2.8 h at 1 kHz): refused before allocation.
+MAX_EPISODE_FRAMES = 10_000_000
 
 # Motive's default frame is Y-up; the table frame is Z-up. A +90 degree rotation about X
 # maps Y (up) onto Z and keeps the frame right-handed: (x, y, z) -> (x, -z, y).
@@ -170,6 +172,15 @@ def _interp_quat(q: np.ndarray, a: np.ndarray, w: np.ndarray) -> np.ndarray:
     return out / np.where(norm > 0, norm, 1.0)
 
 
+def _check_frames(n_out: int, track: Track, fps: float, n_samples: int) -> None:
+    # Before anything of that size is allocated: a span in the wrong time unit (µs read
+    # as s) or a claimed frame count would otherwise ask for gigabytes.
+    if n_out > MAX_EPISODE_FRAMES:
+        raise BadInput(f"{n_samples} samples would make more than {MAX_EPISODE_FRAMES:,} "
+                       f"frames at {fps:g} Hz (the time column in another unit? a frame "
+                       f"count of {track.n_frames}?)", track.source, "time")
+
+
 def regularise(track: Track, fps: float, max_gap: float = DEFAULT_MAX_GAP,
                grid_tol: float = DEFAULT_GRID_TOL) -> pd.DataFrame:
     """Put ``track`` on the grid of ``fps`` Hz and fill gaps up to ``max_gap`` s.
@@ -226,6 +237,7 @@ def regularise(track: Track, fps: float, max_gap: float = DEFAULT_MAX_GAP,
         n_out = int(k[-1]) + 1
         if track.n_frames is not None:
             n_out = max(n_out, int(track.n_frames))
+        _check_frames(n_out, track, fps, len(t))
         t_out = np.arange(n_out) / fps
         t_out[k] = t  # keep measured timestamps
         vals = np.full((n_out, len(cols)), np.nan)
@@ -241,7 +253,8 @@ def regularise(track: Track, fps: float, max_gap: float = DEFAULT_MAX_GAP,
         span = t[-1]
         if track.n_frames is not None and track.fps:
             span = max(span, (track.n_frames - 1) / track.fps)
-        n_out = int(np.floor(span * fps + 1e-9)) + 1
+        n_out = int(min(np.floor(span * fps + 1e-9), MAX_EPISODE_FRAMES)) + 1
+        _check_frames(n_out, track, fps, len(t))
         t_out = np.arange(n_out) / fps
         period = 1.0 / (track.fps or estimate_fps(t) or fps)
         exact = np.zeros(n_out, dtype=bool)
