@@ -1,10 +1,11 @@
-"""End to end on the default scene: a scripted corner-then-edge search localises, and a
-deliberately wrong belief recovers through the 1 % uniform particles."""
+"""End to end on the default scene: a scripted corner-then-edge search localises (a rate
+over seeds: the outcome is chaotic in the particles)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.stats import binom, binomtest
 
 from blindsearch.belief import BeliefTracker
 from blindsearch.scene import Scene
@@ -40,16 +41,10 @@ PATH = _segments([0.05, 0.0, 0.12], [0.05, 0.0, 0.03], [0.248, 0.0, 0.03],
                  [0.248, 0.348, 0.03], [0.10, 0.348, 0.03])
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_corner_then_edge_localises(scene, seed):
-    """Seeds 0, 1, 2: of seeds 0-39, 38 pass with the default (flat) belief summary (3 and
-    10 fail: x̂ jumps to another hypothesis 25-29 cm away after the corner and ends on the
-    far edge 3.9 and 2.1 cm along it from the truth), 39 with the Gaussian one (seed 2
-    ended 78 cm off, on the table's underside twin: the corner is felt only briefly, a
-    lagging stretch of edge was the heavier hypothesis there, and a re-drawn hypothesis on
-    the underside's far edge, which every later sensation agrees with, took over). With
-    plain re-draws 38 of 40 passed (16 and 20 failed): the outcome is chaotic in the
-    particles."""
+def _localises(scene, seed: int) -> bool:
+    """One run of the corner-then-edge search from the "above" region: U falls in stages
+    (air -> on the table -> on an edge -> after the corner) and x̂ stays within 2 cm of
+    the truth from 20 steps after the corner to the end."""
     tr = BeliefTracker(scene, 1000, np.random.default_rng(seed),
                        init=scene.start_region("above"))
     u0 = tr.summary().U
@@ -57,35 +52,35 @@ def test_corner_then_edge_localises(scene, seed):
     u, err = res[:, 0], res[:, 1]
     contact = np.flatnonzero(scene.sensation(PATH)[1:, 3] < 0.5)[0]
     corner = np.flatnonzero(scene.sensation(PATH)[1:, 0] > 0.5)[0]
-    # U falls in stages: air -> on the table -> on an edge -> after the corner.
-    assert u[contact + 20] < u0 - 2.0
-    assert np.median(u[corner + 10:]) < np.median(u[contact + 20:contact + 60]) - 2.0
-    assert err[-1] < 0.02
-    assert np.all(err[corner + 20:] < 0.02)
+    return bool(u[contact + 20] < u0 - 2.0
+                and np.median(u[corner + 10:]) < np.median(u[contact + 20:contact + 60]) - 2.0
+                and err[-1] < 0.02 and np.all(err[corner + 20:] < 0.02))
 
 
-def test_wrong_belief_recovers(scene):
-    """Localised on the far edge, the hand is moved to the middle of the table (the
-    paper's false-belief experiment) and searches again: the belief must find it within
-    that search. One fixed seed (0, the first of seeds 0-23 that recovers): the rate is
-    11 of those 24 seeds with either belief summary (docs/belief.md, "Measured accuracy");
-    the others mostly settle on a mirror hypothesis (under the table, the rotated twin)
-    that every sensation since the move agrees with."""
-    rng = np.random.default_rng(0)
-    tr = BeliefTracker(scene, 1000, rng, init=scene.start_region("above"))
-    first = _run(tr, PATH, scene)
-    assert first[-1, 1] < 0.02
-    corner = [0.248, -0.348, 0.03]
-    second_path = _segments([-0.05, -0.1, 0.03], [0.248, -0.1, 0.03], corner)
-    second_path = np.vstack([second_path, np.repeat([corner], 10, axis=0),
-                             _segments(corner, [0.1, -0.348, 0.03])[1:]])
-    # The teleport: the tracker is told the hand did not move.
-    tr.step(np.zeros(3), scene.sensation(second_path[:1])[0])
-    res = _run(tr, second_path, scene)
-    err = res[:, 1]
-    assert err[0] > 0.3  # the belief is wrong right after the teleport
-    ok = np.flatnonzero(err < 0.02)
-    assert len(ok), "never re-converged"
-    bound = len(second_path) - 60
-    assert ok[0] < bound
-    assert np.all(err[-50:] < 0.02)
+#: Seeds 0-199 of ``_localises`` (measured on commit 750e079): 197 localise. 85, 118 and 196
+#: do not: x̂ jumps to another hypothesis after the corner and ends 3.8 to 5.7 cm off (the
+#: U stages hold in all 200). The outcome is chaotic in the particles, so the test is a rate.
+LOCALISED_OF = (197, 200)
+LOCALISE_SEEDS, LOCALISE_AT_LEAST = 10, 7
+
+
+def test_corner_then_edge_localises(scene):
+    """At least 7 of seeds 0-9 localise. At the Wilson 95 % lower bound of the measured rate
+    (0.957) fewer than 7 of 10 has probability 6e-4 (at the measured 0.985, 1e-5): the
+    bound's false-failure probability is below 1e-3 for any 10 seeds."""
+    p_low = binomtest(*LOCALISED_OF).proportion_ci(0.95, method="wilson").low
+    assert binom.cdf(LOCALISE_AT_LEAST - 1, LOCALISE_SEEDS, p_low) < 1e-3
+    failed = [s for s in range(LOCALISE_SEEDS) if not _localises(scene, s)]
+    assert LOCALISE_SEEDS - len(failed) >= LOCALISE_AT_LEAST, f"seeds {failed} did not localise"
+
+
+# The paper's false-belief experiment (localised on the far edge by PATH, the hand moved
+# 47 cm to the middle of the table, then along x to an edge, along it to a corner, along the
+# next edge) used to be a test here on seed 0, the first of seeds 0-23 that recovers. Over
+# seeds 0-119 the belief re-converges on the truth within that search in 39 (Wilson 95 %:
+# 0.25 to 0.41); the others settle on a mirror image of the table (under it, or along another
+# edge) that explains every touch since the move as well as the truth. A rate test with a
+# false-failure probability below 1e-3 would need 25 or more seeds at 4 s each, so the
+# mechanism, a false belief recovering through the uniform re-draws, is tested against the
+# exact grid filter instead (test_belief_grid.py,
+# test_a_false_belief_recovers_through_the_uniform_component_as_the_exact_filter_does).

@@ -9,7 +9,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from blindsearch.belief.reconstruct import TRIPLE_COLUMNS, reconstruct_dataset, reconstruct_episode
+from blindsearch.belief import BeliefTracker
+from blindsearch.belief.models import MotionModel
+from blindsearch.belief.reconstruct import (
+    TRIPLE_COLUMNS,
+    ReconstructionParams,
+    reconstruct_dataset,
+    reconstruct_episode,
+)
 from blindsearch.belief.scripted import scripted_dataset, scripted_episode
 from blindsearch.cli import main
 from blindsearch.errors import BadInput
@@ -61,7 +68,28 @@ def test_episode_rows_columns_and_directions(scene):
     i = int(np.flatnonzero(mv)[10])
     nxt = pos[i + 2] - pos[i]
     assert np.dot(d[i], nxt / np.linalg.norm(nxt)) > 0.99
-    assert df["err"].iloc[-1] < 0.03
+    # The beliefs are a BeliefTracker's over the valid frames: the motion is the
+    # displacement since the last valid frame (across the occlusion's gap), the sensation
+    # the tracked hand's, the diffusion per frame interval. Driven by hand with the same
+    # stream, the first 60 rows (the gap included) agree bit for bit. (Whether the belief
+    # then localises is a rate over seeds: the final error here is under 3 cm for 38 of
+    # filter seeds 0-39, see test_belief_localisation.py for the rate test.)
+    p = ReconstructionParams()
+    kept = frames[frames["valid"]]
+    pos_k, t_k = kept[["x", "y", "z"]].to_numpy(), kept["t"].to_numpy()
+    sens = scene.sensation(pos_k)
+    tr = BeliefTracker(scene, 500, np.random.default_rng(1), init=scene.start_region("above"),
+                       motion=MotionModel(p.motion_diffusion, p.motion_fraction),
+                       bandwidth=p.bandwidth, covariance_floor=p.covariance_floor,
+                       gmm={"kernel": p.kernel}, likelihood_floor=p.likelihood_floor,
+                       jitter_cap=p.jitter_cap, n_moves=p.n_moves,
+                       uniform_fraction=p.uniform_fraction,
+                       resample_threshold=p.resample_threshold, resampler=p.resampler)
+    ref = [tr.step(np.zeros(3), sens[0], noise_std=0.0).x_hat]
+    for k in range(1, 60):
+        tr.dt = float(t_k[k] - t_k[k - 1])
+        ref.append(tr.step(pos_k[k] - pos_k[k - 1], sens[k]).x_hat)
+    np.testing.assert_array_equal(df[["bx", "by", "bz"]].to_numpy()[:60], np.array(ref))
 
 
 def test_bad_frames_are_bad_input(scene):

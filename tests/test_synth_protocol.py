@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from scipy.stats import binomtest
 
 from blindsearch.parallel import map_tasks
 from blindsearch.scene import Scene
@@ -29,6 +30,18 @@ from blindsearch.synth.summary import edge_time_fraction
 SCENE = Scene.default()
 DEFAULT = ProtocolParams()
 SAMPLE = slice(0, None, 5)
+#: The same sample (every fifth episode) of protocol seeds 0-39, measured on commit 750e079:
+#: episodes that reached the goal, risk-averse trajectories with more than half of their
+#: table time within 3 cm of the rim, and risk-prone ones with less.
+REACHED_OF, AVERSE_NEAR_OF, PRONE_AWAY_OF = (1193, 1200), (765, 796), (322, 398)
+
+
+def _not_below(count: int, n: int, measured: tuple[int, int]) -> bool:
+    """``count`` of ``n`` is not below the measured rate: a one-sided binomial test at
+    level 1e-3 against the Wilson 95 % lower bound of ``measured`` (successes, trials), so
+    it fails for at most one seed in 1000 while the behaviour is unchanged."""
+    p_low = binomtest(*measured).proportion_ci(0.95, method="wilson").low
+    return binomtest(int(count), int(n), p_low, alternative="less").pvalue > 1e-3
 
 
 @pytest.fixture(scope="module")
@@ -64,10 +77,13 @@ def test_sample_is_the_default_datasets_episodes(sample):
     assert ref_meta == eps[0][1]
 
 
-def test_at_least_95_percent_reach_the_goal(sample):
+def test_nearly_every_episode_reaches_the_goal(sample):
+    """At least 27 of the 30 (the bound at the measured 1193 of 1200; the former ">= 95 %",
+    29 of 30, failed for about 1 seed in 70 at that rate)."""
     plans, eps = sample
     reached = np.array([m["reached"] for _, m in eps])
-    assert reached.mean() >= 0.95, [p.index for p, r in zip(plans, reached, strict=True) if not r]
+    assert _not_below(reached.sum(), len(reached), REACHED_OF), [
+        p.index for p, r in zip(plans, reached, strict=True) if not r]
     # A reached episode ends touching the goal; a failed one at the time limit.
     for f, m in eps:
         last = f[["x", "y", "z"]].to_numpy()[-1]
@@ -105,18 +121,22 @@ def test_starts_above_the_table_cover_it(sample):
 
 
 def test_risk_averse_stay_near_edges_risk_prone_do_not(sample):
-    """Fraction of on-table time within 3 cm of the rim, per trajectory (true positions)."""
+    """Fraction of on-table time within 3 cm of the rim, per trajectory (true positions).
+    Over seeds 0-39 of the sample: the risk-averse median 0.80 +- 0.02, the risk-prone one
+    0.35 +- 0.06 (at most 0.47: a "< 0.5" bound on it would fail about 1 seed in 100), their
+    difference 0.46 +- 0.06 (at least 0.31); trajectory by trajectory, binomial bounds."""
     plans, eps = sample
     frac = pd.DataFrame({"risk": [m["risk"] for _, m in eps],
                          "edge": [edge_time_fraction(f, SCENE, within=0.03) for f, _ in eps]})
     frac = frac.dropna()
     averse = frac.loc[frac.risk == "averse", "edge"].to_numpy()
     prone = frac.loc[frac.risk == "prone", "edge"].to_numpy()
-    assert len(averse) >= 8 and len(prone) >= 8
+    assert len(averse) >= 5 and len(prone) >= 5  # (6 to 24 of each in the seeds' samples)
     assert np.median(averse) > 0.6          # most of their table time near an edge
-    assert np.median(prone) < 0.5           # most of it away from the edges
-    assert np.mean(averse > 0.5) >= 0.75    # ... and trajectory by trajectory
-    assert np.mean(prone < 0.5) >= 0.6
+    assert np.median(averse) - np.median(prone) > 0.15  # the risk-prone far less
+    # ... and trajectory by trajectory (here 15 of 16, 14 of 14)
+    assert _not_below(np.sum(averse > 0.5), len(averse), AVERSE_NEAR_OF)
+    assert _not_below(np.sum(prone < 0.5), len(prone), PRONE_AWAY_OF)
 
 
 def test_edge_time_fraction_against_a_hand_computed_case():
