@@ -119,21 +119,24 @@ def remove_stale_temps(path: str | Path, key: str | None = None,
     """Remove the temporary siblings of ``path`` left by writers that no longer run.
 
     A sibling is ``.KEY.PID.XXXXXXXX`` + one of ``suffixes`` in ``path``'s directory
-    (``KEY`` defaults to ``path``'s name), with ``PID`` a process that does not exist.
-    Returns what was removed. Called by every atomic write before it starts.
+    (``KEY`` defaults to ``path``'s name), with ``PID`` a process that does not exist;
+    also the temporaries of such a temporary (``..KEY.PID.XXXXXXXX.tmp.PID.YYYYYYYY.tmp``:
+    a writer that builds its output inside a temporary directory and replaces that one
+    atomically too, as ``synth`` does with the dataset it writes). Returns what was
+    removed. Called by every atomic write before it starts.
     """
     path = Path(path)
     key = path.name if key is None else key
-    pattern = re.compile(re.escape(f".{key}.") + r"(\d+)\.[A-Za-z0-9_]+("
+    pattern = re.compile(r"\.+" + re.escape(f"{key}.") + r"(\d+)\.[A-Za-z0-9_]+"
+                         r"(?:\.tmp\.\d+\.[A-Za-z0-9_]+)*("
                          + "|".join(re.escape(s) for s in suffixes) + r")")
     try:
         entries = list(os.scandir(path.parent))
     except OSError:  # no directory yet (or unreadable): nothing of ours there
         return []
     removed = []
-    prefix = f".{key}."
     for entry in entries:
-        if not entry.name.startswith(prefix):  # most entries: skip the regex
+        if not (entry.name.startswith(".") and f"{key}." in entry.name):  # skip the regex
             continue
         m = pattern.fullmatch(entry.name)
         if m is None or _alive(int(m.group(1))):

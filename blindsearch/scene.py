@@ -203,7 +203,7 @@ class Scene:
             v = obj[key]
             try:
                 arr = np.asarray(v, dtype=float)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 raise BadInput(f"'{key}' must be 3 numbers", source, where) from None
             if arr.shape != (3,) or not np.all(np.isfinite(arr)):
                 raise BadInput(f"'{key}' must be 3 finite numbers", source, where)
@@ -220,9 +220,16 @@ class Scene:
                 raise BadInput("box sizes must be positive", source, where)
             return b
 
+        if not isinstance(data, dict):
+            raise BadInput("expected a table of scene sections", source)
         for key in ("table", "goal", "workspace"):
             if key not in data:
                 raise BadInput(f"missing section [{key}]", source)
+        if not isinstance(data.get("start_regions", []), list):
+            raise BadInput("expected an array of tables [[start_regions]]", source,
+                           "start_regions")
+        if not isinstance(data.get("contact", {}), dict):
+            raise BadInput("expected a table", source, "[contact]")
         regions = []
         for i, r in enumerate(data.get("start_regions", [])):
             where = f"start_regions[{i}]"
@@ -239,7 +246,8 @@ class Scene:
         for key in ("contact_distance", "contact_width", "feature_radius", "feature_width"):
             if key in contact:
                 val = contact[key]
-                if not isinstance(val, int | float) or not val > 0:
+                if isinstance(val, bool) or not isinstance(val, int | float) \
+                        or not 0 < val < float("inf"):
                     raise BadInput(f"'{key}' must be a positive number", source, "[contact]")
                 params[key] = float(val)
         return cls(

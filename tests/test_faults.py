@@ -373,6 +373,20 @@ def test_next_write_removes_dead_writers_temporaries_only(tmp_path, pids):
     assert (tmp_path / "d" / "f").read_text() == "complete"
 
 
+def test_a_temporary_of_a_temporary_goes_too(tmp_path, pids):
+    # synth writes its dataset inside its own temporary directory, and that write is
+    # atomic too: killed there, it leaves a temporary of the temporary beside the output
+    # (found by benchmarks/fault_injection.py).
+    dead, live = pids
+    nested = f"..D.{dead}.abcd1234.tmp.{dead}.efgh5678.tmp"
+    live_nested = f"..D.{live}.abcd1234.tmp.{live}.efgh5678.tmp"
+    for n in (nested, live_nested):
+        (tmp_path / n).mkdir()
+    with outputs.atomic_directory(tmp_path / "D") as t:
+        (t / "f").write_text("complete")
+    assert listing(tmp_path) == sorted(["D", live_nested])
+
+
 def test_a_directory_moved_aside_by_a_killed_run_is_put_back(tmp_path, pids):
     # Without RENAME_EXCHANGE a killed run can stop between its two renames: the previous
     # output is in .d.PID.XXXXXXXX.old/x and d is missing. The next write puts it back

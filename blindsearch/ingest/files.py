@@ -255,7 +255,7 @@ def ingest_files(paths: Sequence[str | Path], out: str | Path,
         if "trial" in meta:
             try:
                 meta["trial"] = int(meta["trial"])
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 raise BadInput(f"trial must be an integer, got {meta['trial']!r}",
                                src.with_name(src.name + SIDECAR_SUFFIX), "field 'trial'") from None
         else:

@@ -66,12 +66,11 @@ def read_table(path: str | Path) -> Track:
                 raise BadInput(f"expected {n_fields} fields, found {ln.count(',') + 1} "
                                "(truncated?)", path, f"line {i}")
     else:
-        import pyarrow as pa
-
         try:
             df = pd.read_parquet(path)
-        except (OSError, pa.ArrowInvalid) as e:
-            raise BadInput(f"cannot read Parquet ({e})", path) from None
+        except Exception as e:  # noqa: BLE001 - damaged metadata surfaces as KeyError too
+            msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+            raise BadInput(f"cannot read Parquet ({type(e).__name__}: {msg})", path) from None
     if "timestamp" in df and "t" not in df:
         df = df.rename(columns={"timestamp": "t"})
     missing = [c for c in REQUIRED if c not in df]

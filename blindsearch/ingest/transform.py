@@ -60,7 +60,7 @@ class RigidTransform:
 def _numbers(value: Any, shape: tuple[int, ...], path: Path, key: str) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise BadInput(f"'{key}' must be numbers, shape {shape}", path, f"field '{key}'") from None
     if arr.shape != shape:
         raise BadInput(f"'{key}' must have shape {shape}, got {arr.shape}", path,
