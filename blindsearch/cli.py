@@ -5,12 +5,13 @@ Each stage registers its own sub-commands from a ``commands`` module inside its 
 only assembles them and owns the exit-code contract:
 
 * 0: success;
-* 2: bad input (one line on stderr naming the file and the place);
+* 2: bad input (one line on stderr naming the file and the place), including a path that
+  cannot be read (no permission, a loop of links, a directory where a file was expected);
 * 1: an output that cannot be written: no room (full disk, quota, file-size limit) or
-  no permission (read-only file system, mode), i.e. an ``OSError`` with errno ENOSPC,
-  EFBIG, EDQUOT, EROFS, EACCES or EPERM: one line ``blindsearch CMD: error: cannot write
-  PATH: REASON``, PATH the output (see :class:`blindsearch.outputs.CannotWrite`), and no
-  partial output left under its name;
+  no permission (read-only file system, mode): :class:`blindsearch.outputs.CannotWrite`,
+  or an ``OSError`` with errno ENOSPC, EFBIG, EDQUOT or EROFS: one line
+  ``blindsearch CMD: error: cannot write PATH: REASON``, PATH the output, and no partial
+  output left under its name;
 * 1: anything else (one line, "internal error"; set ``BLINDSEARCH_DEBUG=1`` for the
   traceback);
 * 130: interrupted (Ctrl-C).
@@ -22,6 +23,7 @@ Stage modules import their heavy dependencies inside the command functions, so
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import os
 import sys
@@ -41,6 +43,11 @@ STAGE_COMMAND_MODULES = (
     "blindsearch.viz.commands",
     "blindsearch.demo",
 )
+
+
+#: errno values of a path that cannot be read: reported as bad input (exit 2).
+_READ_ERRNOS = frozenset({errno.EACCES, errno.EPERM, errno.ENOENT, errno.EISDIR,
+                          errno.ENOTDIR, errno.ELOOP})
 
 
 class _Parser(argparse.ArgumentParser):
@@ -91,9 +98,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as e:  # noqa: BLE001 - the CLI contract: one line, exit 1
         if os.environ.get("BLINDSEARCH_DEBUG"):
             traceback.print_exc()
-        from blindsearch.outputs import WRITE_ERRNOS
+        from blindsearch.outputs import WRITE_ONLY_ERRNOS, CannotWrite
 
-        if isinstance(e, OSError) and e.errno in WRITE_ERRNOS:
+        if isinstance(e, CannotWrite) or (isinstance(e, OSError)
+                                          and e.errno in WRITE_ONLY_ERRNOS):
             # Not our bug: no room or no permission. os.strerror, not e.strerror, which
             # some writers (pyarrow) fill with a paragraph.
             path = e.filename
@@ -102,6 +110,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"blindsearch {args.command}: error: cannot write {path}: "
                   f"{os.strerror(e.errno)}", file=sys.stderr)
             return 1
+        if isinstance(e, OSError) and e.filename is not None and e.errno in _READ_ERRNOS:
+            # A path the user named that cannot be read (no permission, a loop of links,
+            # a directory for a file): bad input, named.
+            path = os.fsdecode(e.filename) if isinstance(e.filename, bytes) else e.filename
+            print(f"blindsearch {args.command}: error: {path}: {os.strerror(e.errno)}",
+                  file=sys.stderr)
+            return 2
         msg = str(e).splitlines()[0] if str(e) else ""
         print(f"blindsearch {args.command}: internal error: {type(e).__name__}: {msg}",
               file=sys.stderr)

@@ -43,3 +43,16 @@ def read_json_object(path: str | Path, max_bytes: int = MAX_JSON_BYTES) -> dict[
     if not isinstance(out, dict):
         raise BadInput(f"not a JSON object (a {type(out).__name__})", path)
     return out
+
+
+def lies_inside(path: str | Path, root: str | Path) -> bool:
+    """Whether ``path``, links followed, lies inside the directory ``root``.
+
+    For paths read from files (a dataset's data-file names, a rollout's model): they are
+    followed only inside the directory that holds them. A loop of links is bad input
+    (``Path.resolve`` raises ``RuntimeError`` for one on Python < 3.13, ``OSError`` after).
+    """
+    try:
+        return Path(path).resolve().is_relative_to(Path(root).resolve())
+    except (OSError, RuntimeError):
+        raise BadInput("a loop of symbolic links (or an unreadable one)", path) from None

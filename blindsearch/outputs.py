@@ -27,7 +27,10 @@ The next atomic write of the same output removes the siblings whose process no l
 exists (``os.kill(pid, 0)`` raises ``ProcessLookupError``); those of a live process (a
 concurrent writer) are left alone, as are temporary names without a process id (written
 by versions before it was added). The check sees the processes of this host's process
-namespace only: writers on other machines sharing the directory are not told apart.
+namespace only: writers on other machines sharing the directory are not told apart. Nor
+are containers with separate process namespaces writing to one shared volume (give each
+its own output directory), and a leftover whose process id is this process's own (a
+container's command restarted as the same pid) waits for a later run.
 
 A write that fails for want of room or permission (full disk, file-size limit, quota,
 read-only file system, no permission) raises :class:`CannotWrite`, an ``OSError`` whose
@@ -53,7 +56,7 @@ from typing import Any
 WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EFBIG, errno.EROFS, errno.EACCES, errno.EPERM,
                           errno.EDQUOT})
 # Of these, the ones that only ever come from writing (EACCES/EPERM also come from reads).
-_WRITE_ONLY_ERRNOS = frozenset({errno.ENOSPC, errno.EFBIG, errno.EROFS, errno.EDQUOT})
+WRITE_ONLY_ERRNOS = frozenset({errno.ENOSPC, errno.EFBIG, errno.EROFS, errno.EDQUOT})
 
 
 class CannotWrite(OSError):
@@ -91,7 +94,7 @@ def _naming(path: Path, tmp: Path | None = None) -> Iterator[None]:
             raise
         raise CannotWrite(e.errno, e.strerror, str(path)) from e
     except OSError as e:
-        if e.errno in _WRITE_ONLY_ERRNOS or (
+        if e.errno in WRITE_ONLY_ERRNOS or (
                 e.errno in WRITE_ERRNOS and (tmp is None or _inside(e.filename, tmp))):
             raise _cannot_write(e, path) from e
         raise
@@ -114,6 +117,15 @@ def _temp_prefix(name: str) -> str:
     return f".{name}.{os.getpid()}."
 
 
+#: The temporary directories this process is building (atomic_directory), absolute.
+_OWN_TEMPS: set[str] = set()
+
+
+def _in_own_temporary(directory: Path) -> bool:
+    d = os.path.abspath(directory)
+    return any(d == t or d.startswith(t + os.sep) for t in _OWN_TEMPS)
+
+
 def remove_stale_temps(path: str | Path, key: str | None = None,
                        suffixes: tuple[str, ...] = (".tmp",)) -> list[Path]:
     """Remove the temporary siblings of ``path`` left by writers that no longer run.
@@ -126,6 +138,10 @@ def remove_stale_temps(path: str | Path, key: str | None = None,
     removed. Called by every atomic write before it starts.
     """
     path = Path(path)
+    if _in_own_temporary(path.parent):
+        # Built by this process moments ago: nothing stale can be there, and skipping the
+        # scan keeps writing many files into one directory linear (export, rollouts).
+        return []
     key = path.name if key is None else key
     pattern = re.compile(r"\.+" + re.escape(f"{key}.") + r"(\d+)\.[A-Za-z0-9_]+"
                          r"(?:\.tmp\.\d+\.[A-Za-z0-9_]+)*("
@@ -189,7 +205,8 @@ def _exchange(a: Path, b: Path) -> bool:
     if _RENAMEAT2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
         return True
     err = ctypes.get_errno()
-    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP, errno.EOPNOTSUPP):
+    # EPERM: seccomp profiles that predate renameat2 refuse it where rename works.
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EPERM):
         return False
     raise OSError(err, os.strerror(err), str(b))
 
@@ -278,6 +295,8 @@ def atomic_directory(path: str | Path, overwrite: bool = True) -> Iterator[Path]
         remove_stale_temps(path, suffixes=(".tmp", ".old"))
         tmp = Path(tempfile.mkdtemp(prefix=_temp_prefix(path.name), suffix=".tmp",
                                     dir=path.parent))
+    own = os.path.abspath(tmp)
+    _OWN_TEMPS.add(own)
     try:
         with _naming(path, tmp):
             yield tmp
@@ -299,12 +318,18 @@ def atomic_directory(path: str | Path, overwrite: bool = True) -> Iterator[Path]
                             os.replace(old / "x", path)
                             old.rmdir()
                         raise
+                    # Out of the restorable name first: a kill while it is being deleted
+                    # must not leave a half-deleted output that a later write moves back.
+                    with contextlib.suppress(OSError):
+                        os.replace(old / "x", old / "gone")
                     _remove(old)
             else:
                 os.replace(tmp, path)
     except BaseException:
         _remove(tmp)
         raise
+    finally:
+        _OWN_TEMPS.discard(own)
 
 
 def to_jsonable(obj: Any) -> Any:

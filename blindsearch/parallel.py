@@ -26,6 +26,8 @@ def _exit_with_parent(parent: int) -> None:
     then wait idle for minutes. A daemon thread here ends the worker within a second.
     """
     global _WATCHED_PARENT
+    if os.getpid() == parent:  # joblib ran the task in the command itself (no pool)
+        return
     if os.getppid() != parent:
         os._exit(1)
     if _WATCHED_PARENT == parent:

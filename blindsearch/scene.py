@@ -210,7 +210,7 @@ class Scene:
             return tuple(arr.tolist())
 
         def box(obj: Any, where: str) -> Box:
-            if not isinstance(obj, dict):
+            if not isinstance(obj, Mapping):
                 raise BadInput("expected a table with center/size or lo/hi", source, where)
             if "lo" in obj or "hi" in obj:
                 b = Box.from_bounds(vec3(obj, "lo", where), vec3(obj, "hi", where))
@@ -220,20 +220,25 @@ class Scene:
                 raise BadInput("box sizes must be positive", source, where)
             return b
 
-        if not isinstance(data, dict):
+        from collections.abc import Mapping, Sequence
+
+        def is_list(v: Any) -> bool:
+            return isinstance(v, Sequence) and not isinstance(v, str | bytes)
+
+        if not isinstance(data, Mapping):
             raise BadInput("expected a table of scene sections", source)
         for key in ("table", "goal", "workspace"):
             if key not in data:
                 raise BadInput(f"missing section [{key}]", source)
-        if not isinstance(data.get("start_regions", []), list):
+        if not is_list(data.get("start_regions", [])):
             raise BadInput("expected an array of tables [[start_regions]]", source,
                            "start_regions")
-        if not isinstance(data.get("contact", {}), dict):
+        if not isinstance(data.get("contact", {}), Mapping):
             raise BadInput("expected a table", source, "[contact]")
         regions = []
         for i, r in enumerate(data.get("start_regions", [])):
             where = f"start_regions[{i}]"
-            if not isinstance(r, dict) or "name" not in r:
+            if not isinstance(r, Mapping) or "name" not in r:
                 raise BadInput("each start region needs a name", source, where)
             spread = vec3(r, "spread", where)
             if np.any(np.asarray(spread) < 0):
@@ -246,8 +251,12 @@ class Scene:
         for key in ("contact_distance", "contact_width", "feature_radius", "feature_width"):
             if key in contact:
                 val = contact[key]
-                if isinstance(val, bool) or not isinstance(val, int | float) \
-                        or not 0 < val < float("inf"):
+                try:
+                    ok = (isinstance(val, int | float) and not isinstance(val, bool)
+                          and 0 < float(val) < float("inf"))
+                except (TypeError, ValueError, OverflowError):  # 10**400 too
+                    ok = False
+                if not ok:
                     raise BadInput(f"'{key}' must be a positive number", source, "[contact]")
                 params[key] = float(val)
         return cls(

@@ -18,7 +18,8 @@ the README quotes. :func:`structured_cases` adds the systematic ones: truncation
 line of a text file, every JSON key deleted, every Parquet column dropped or made text.
 
 Cases run in-process (``cli.main``), with warnings recorded rather than printed and a
-per-case timeout (``SIGALRM``) that counts a hang as *other*.
+per-case limit (``SIGALRM``, 120 s: a case takes milliseconds, so only a hang reaches it)
+that counts a hang as *other*.
 """
 
 from __future__ import annotations
@@ -495,13 +496,15 @@ def _on_alarm(signum: int, frame: Any) -> None:
 
 
 def run_cli(argv: list[str], *, names: tuple[str, ...], out: Path | None,
-            check: Callable[[Path], None] | None = None, timeout: float = 30.0) -> Result:
+            check: Callable[[Path], None] | None = None, timeout: float = 120.0) -> Result:
     """Run ``blindsearch ARGV`` in-process and classify the outcome (see the module doc)."""
     from blindsearch.cli import main
 
     err, sink = io.StringIO(), io.StringIO()
-    old = signal.signal(signal.SIGALRM, _on_alarm)
-    signal.setitimer(signal.ITIMER_REAL, timeout)
+    alarm = hasattr(signal, "SIGALRM")  # POSIX; elsewhere a hang hangs the run
+    if alarm:
+        old = signal.signal(signal.SIGALRM, _on_alarm)
+        signal.setitimer(signal.ITIMER_REAL, timeout)
     rc: int | None = None
     caught: list[warnings.WarningMessage] = []
     try:
@@ -516,8 +519,9 @@ def run_cli(argv: list[str], *, names: tuple[str, ...], out: Path | None,
     except BaseException as e:  # noqa: BLE001 - escaping main() breaks the contract
         return Result("other", None, err.getvalue(), f"escaped main: {type(e).__name__}: {e}")
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
+        if alarm:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, old)
     text = err.getvalue()
     warned = [str(w.message) for w in caught]
     lines = text.strip().splitlines()
@@ -561,7 +565,7 @@ def case_directory(base: Path) -> Iterator[Path]:
 
 
 def run_case(target: Target, base: Path, mutate: Callable[[Path], str],
-             timeout: float = 30.0) -> tuple[str, Result]:
+             timeout: float = 120.0) -> tuple[str, Result]:
     """Copy ``base``, apply ``mutate(case_dir) -> description``, run the target's command."""
     with case_directory(base) as case:
         what = mutate(case)

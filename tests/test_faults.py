@@ -548,3 +548,41 @@ def test_triples_config_from_another_run_is_refused(tmp_path):
     pd.DataFrame({"x": [3.0]}).to_parquet(triples)  # the next run's triples, old config
     with pytest.raises(BadInput, match="output_sha256"):
         read_triples_config(triples)
+
+
+def test_a_half_deleted_previous_output_is_never_moved_back(tmp_path, pids):
+    # After the new output is in place the old one leaves its restorable name (x) before
+    # it is deleted: a kill during the deletion leaves 'gone', which is only removed.
+    dead, _ = pids
+    old = tmp_path / f".d.{dead}.abcd1234.old"
+    (old / "gone").mkdir(parents=True)
+    (old / "gone" / "f").write_text("half deleted")
+    with pytest.raises(RuntimeError), outputs.atomic_directory(tmp_path / "d"):
+        raise RuntimeError("this run fails")
+    assert listing(tmp_path) == []
+
+
+def test_tasks_run_in_the_command_itself_when_there_is_no_pool(tmp_path):
+    # joblib falls back to running tasks in the calling process (JOBLIB_MULTIPROCESSING=0,
+    # a daemonic caller): the parent watch must not take that for a dead parent.
+    code = ("from blindsearch.parallel import map_tasks\n"
+            "print(map_tasks(abs, [(-1,), (-2,), (-3,)], workers=2))\n")
+    r = subprocess.run([sys.executable, "-c", code], env={**ENV, "JOBLIB_MULTIPROCESSING": "0"},
+                       capture_output=True, text=True, timeout=TIMEOUT)
+    assert r.returncode == 0 and r.stdout.strip() == "[1, 2, 3]", r.stderr
+
+
+def test_an_unreadable_input_is_bad_input_not_a_write_failure(tmp_path, monkeypatch, capsys):
+    import blindsearch.ingest.files as files
+
+    src = tmp_path / "take.csv"
+    src.write_text("t,x,y,z\n0,0,0,0\n")
+
+    def denied(path, *a, **k):
+        raise PermissionError(errno.EACCES, "Permission denied", str(path))
+
+    monkeypatch.setattr(files, "read_recording", denied)
+    assert main(["ingest", str(src), "--out", str(tmp_path / "I"), "-q"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"blindsearch ingest: error: {src}: Permission denied"]
+    assert not (tmp_path / "I").exists()

@@ -222,3 +222,22 @@ def test_malformed_inputs_name_the_place(tmp_path):
     p.write_text("just,some,text\r\n1,2,3\r\n")
     with pytest.raises(BadInput, match="not a Motive CSV"):
         read_motive_csv(p)
+
+
+def test_quoted_data_cells_read_the_same_and_an_unbalanced_quote_is_named(tmp_path):
+    # A spreadsheet that saves the export again may quote every cell; the header rows are
+    # read with the csv module, which honours quotes, and so are the data rows.
+    src = (FIX / "motive_v123_quat_m.csv").read_text()
+    lines = src.splitlines(keepends=True)
+    header = next(i for i, ln in enumerate(lines) if ln.startswith("Frame,"))
+    quoted = lines[:header + 1] + [
+        ",".join(f'"{c}"' for c in ln.rstrip("\r\n").split(",")) + "\r\n"
+        for ln in lines[header + 1:]]
+    (tmp_path / "q.csv").write_text("".join(quoted))
+    a = read_motive_csv(FIX / "motive_v123_quat_m.csv").frames
+    b = read_motive_csv(tmp_path / "q.csv").frames
+    pd.testing.assert_frame_equal(a, b)
+    broken = lines[:header + 2] + ['"' + lines[header + 2]] + lines[header + 3:]
+    (tmp_path / "b.csv").write_text("".join(broken))
+    with pytest.raises(BadInput, match=r"b\.csv, line \d+: .*(quote|malformed)"):
+        read_motive_csv(tmp_path / "b.csv")

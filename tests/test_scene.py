@@ -152,3 +152,22 @@ def test_multinomial_for_any_contact_parameters(cd, cw, fr, fw, pts):
     m = sc.sensation(pts)
     assert np.all(m >= 0.0) and np.all(np.isfinite(m))
     np.testing.assert_allclose(m.sum(axis=1), 1.0, atol=1e-12)
+
+
+def test_scene_from_python_sequences_and_numbers_out_of_range():
+    d = Scene.default().to_dict()
+    d["start_regions"] = tuple(d["start_regions"])  # any sequence, as Python callers pass
+    assert Scene.from_dict(d) == Scene.default()
+    for key, value in (("feature_radius", 10**400), ("feature_radius", float("inf")),
+                       ("contact_width", True), ("contact_width", "0.1")):
+        d = Scene.default().to_dict()
+        d["contact"][key] = value
+        with pytest.raises(BadInput, match=f"'{key}' must be a positive number"):
+            Scene.from_dict(d)
+    for bad in ({"start_regions": 3}, {"contact": [1]}):
+        with pytest.raises(BadInput):
+            Scene.from_dict({**Scene.default().to_dict(), **bad})
+    with pytest.raises(BadInput, match="must be 3 numbers"):
+        d = Scene.default().to_dict()
+        d["table"]["size"] = [10**400, 1, 1]
+        Scene.from_dict(d)

@@ -797,3 +797,16 @@ def test_belief_replay_settings_are_checked_before_allocation(tmp_path, cfg, whe
     with pytest.raises(BadInput) as e:
         replay_episode(frames, Scene.default(), triples, 0)
     assert e.value.where == where and e.value.path == str(triples) + ".config.json"
+
+
+def test_a_loop_of_links_is_bad_input(tmp_path, capsys):
+    from blindsearch.cli import main
+
+    ds = small_dataset(tmp_path / "ds")
+    ep = pd.read_parquet(ds / "meta" / "episodes.parquet")
+    (ds / "loop").symlink_to(ds / "loop")
+    ep["data_file"] = "loop"
+    ep.to_parquet(ds / "meta" / "episodes.parquet")
+    assert main(["info", str(ds)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "loop" in err[0] and "internal error" not in err[0]

@@ -61,6 +61,10 @@ COLUMN_DOCS: dict[str, str] = {
 }
 
 
+#: Most particles a reconstruction uses (``belief --particles``); a replay of its triples
+#: (``view --belief``) allocates the same, so it refuses more from a config file.
+MAX_PARTICLES = 1_000_000
+
 @dataclass(frozen=True)
 class ReconstructionParams:
     """Settings of the reconstruction (every one is written to the config file)."""
@@ -237,8 +241,8 @@ def reconstruct_dataset(dataset_path: str | Path, out_path: str | Path, *,
     from blindsearch.outputs import atomic_path, write_config
     from blindsearch.parallel import map_tasks, resolve_workers
 
-    if n_particles < 2:
-        raise BadInput(f"--particles must be at least 2 (got {n_particles})")
+    if not 2 <= n_particles <= MAX_PARTICLES:
+        raise BadInput(f"--particles must be 2 to {MAX_PARTICLES:,} (got {n_particles})")
     ds = read_dataset(dataset_path)
     try:
         p = ReconstructionParams(n_particles=int(n_particles), **params)

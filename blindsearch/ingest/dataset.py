@@ -47,7 +47,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from blindsearch.errors import BadInput
-from blindsearch.inputs import read_json_object
+from blindsearch.ingest.track import MAX_EPISODE_FRAMES
+from blindsearch.inputs import MAX_JSON_BYTES, lies_inside, read_json_object
 from blindsearch.outputs import atomic_directory, write_json
 from blindsearch.scene import Scene
 
@@ -55,9 +56,8 @@ FORMAT = "blindsearch-dataset"
 FORMAT_VERSION = 1
 EPISODES_PER_FILE = 500
 #: Limits on what a dataset's files may claim (see the module docstring).
-MAX_INFO_BYTES = 64 * 2**20
+MAX_INFO_BYTES = MAX_JSON_BYTES
 MAX_EPISODES = 1_000_000
-MAX_EPISODE_FRAMES = 10_000_000
 MAX_TOTAL_FRAMES = 1_000_000_000
 
 REQUIRED_FRAME_COLUMNS = ("t", "x", "y", "z", "valid")
@@ -286,7 +286,7 @@ class Dataset:
                 raise BadInput(f"says {v}, but meta/episodes.parquet holds {held}", info_path,
                                f"field '{key}'")
         paths: dict[str, Path] = {}
-        root = self.path.resolve()
+        root = self.path
         names = ep["data_file"]
         first: dict[Any, int] = {}
         for i, v in enumerate(names.tolist()):  # not np.unique: missing names are floats
@@ -301,7 +301,7 @@ class Dataset:
                 raise BadInput(f"{rel!r} is not a relative path inside the dataset", ep_path,
                                where(int(i), "data_file"))
             full = self.path / rel
-            if not full.resolve().is_relative_to(root):
+            if not lies_inside(full, root):
                 raise BadInput(f"{rel!r} is a link to outside the dataset", ep_path,
                                where(int(i), "data_file"))
             paths[rel] = full

@@ -245,13 +245,14 @@ def read_motive_csv(path: str | Path, body: str | None = None, up: str = "y") ->
 
     use = [0, 1, *rot_cols, *pos_cols]
     try:
-        # Motive quotes nothing: a quote is a character, not the start of a field.
         table = pd.read_csv(io.StringIO("\n".join(data_lines)), header=None, usecols=use,
-                            dtype=str, keep_default_na=False, na_filter=False,
-                            quoting=csv.QUOTE_NONE)
-    except (pd.errors.ParserError, ValueError) as e:
+                            dtype=str, keep_default_na=False, na_filter=False)
+    except (pd.errors.ParserError, ValueError) as e:  # e.g. a quote never closed
         raise BadInput(f"malformed data rows ({str(e).splitlines()[0]})", path,
                        f"line {header_line + 2}") from None
+    if len(table) != len(data_lines):  # a quoted field spanning lines merged some rows
+        raise BadInput(f"{len(data_lines)} data lines read as {len(table)} rows (an "
+                       "unbalanced quote?)", path, f"line {header_line + 2}")
     names = {0: "Frame", 1: "Time (Seconds)"}
     for g, a in cols:
         names[cols[(g, a)]] = f"{chosen.name} {g} {a}".strip()

@@ -37,6 +37,7 @@ QUATERNION = ("qx", "qy", "qz", "qw")
 DEFAULT_MAX_GAP = 0.1
 DEFAULT_GRID_TOL = 0.1
 #: The most frames one episode may have (2.8 h at 1 kHz): refused before allocation.
+#: The dataset reader checks stored episodes against the same limit.
 MAX_EPISODE_FRAMES = 10_000_000
 
 # Motive's default frame is Y-up; the table frame is Z-up. A +90 degree rotation about X

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import json
 import sys
 import warnings
 from pathlib import Path
@@ -102,9 +101,11 @@ def _sha256(path: Path) -> str:
 
 def _scene_from_config(triples: Path) -> str:
     cfg = triples.with_name(triples.name + ".config.json")
-    try:
-        data = json.loads(cfg.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+    from blindsearch.inputs import read_json_object
+
+    try:  # only a default for the model's scene name: an unreadable config gives none
+        data = read_json_object(cfg)
+    except BadInput:
         return ""
     for key in ("scene_name", "scene"):
         v = data.get(key) if isinstance(data, dict) else None

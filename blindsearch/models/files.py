@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from blindsearch.errors import BadInput
-from blindsearch.inputs import read_json_object
+from blindsearch.inputs import lies_inside, read_json_object
 from blindsearch.models.mixture import GaussianMixture
 from blindsearch.models.model import DIMS, U_FEATURES, PolicyModel
 from blindsearch.outputs import atomic_write_bytes, to_jsonable, write_json
@@ -197,7 +197,7 @@ def load(path: str | Path) -> PolicyModel:
     arrays_path = header_path.parent / name
     # The name has no separator, but the file may be a link: it must not lead out of the
     # model's directory, nor to a device or a pipe (read_bytes would never end).
-    if not arrays_path.resolve().is_relative_to(header_path.parent.resolve()):
+    if not lies_inside(arrays_path, header_path.parent):
         raise BadInput(f"{name!r} is a link to outside the model's directory", header_path,
                        "field 'arrays.file'")
     if arrays_path.exists() and not arrays_path.is_file():

@@ -27,13 +27,15 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from blindsearch.belief.reconstruct import MAX_PARTICLES
 from blindsearch.errors import BadInput
 from blindsearch.inputs import read_json_object
 from blindsearch.scene import Scene, StartRegion
 from blindsearch.viz.shapes import PackedMixtures, PackedParticles, decimate_indices
 
-#: Most particles a replay allocates (``params.n_particles`` of the triples' config).
-MAX_REPLAY_PARTICLES = 1_000_000
+#: Most particles a replay allocates (``params.n_particles`` of the triples' config): as
+#: many as ``belief`` accepts.
+MAX_REPLAY_PARTICLES = MAX_PARTICLES
 
 
 def read_triples_config(triples: str | Path) -> dict[str, Any]:

@@ -17,7 +17,6 @@ goes to ``OUT.rrd.config.json``.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
@@ -67,10 +66,9 @@ def detect_kind(path: str | Path) -> str:
         if (p.parent / "model.json").is_file():  # MODEL/gmm.npz or MODEL/model.json
             return "model"
         header = p if p.suffix == ".json" else p.with_suffix(".json")
-        try:
-            fmt = json.loads(header.read_text()).get("format") if header.is_file() else None
-        except (json.JSONDecodeError, AttributeError):
-            fmt = None
+        from blindsearch.inputs import read_json_object
+
+        fmt = read_json_object(header).get("format") if header.is_file() else None
         if fmt == "blindsearch-policy-model":
             return "model"
     if p.is_dir() and is_rollout_dir(p):

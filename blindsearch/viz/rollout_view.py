@@ -28,8 +28,9 @@ time-varying ones on the ``frame`` (control step) and ``time`` (seconds) timelin
 
 Mode directions are not stored in the trajectory (only their weights, ``mode_weights``):
 they are the policy mixture's conditional means at (x̂, U), recomputed from the model
-(``--model``, or the ``model`` path in the rollout's ``config.json``). Without a model
-only the commanded velocity is drawn.
+(``--model``, or the copy ``blindsearch rollout`` keeps in ``DIR/model``, which its
+``config.json`` names as ``model_relative``). Without a model only the commanded velocity
+is drawn.
 
 What the directory's own files name is not trusted: a path read from ``config.json``
 (``model_relative``, ``model``, a ``scene`` path) is followed only when it resolves inside
@@ -52,7 +53,9 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
+from blindsearch.control.recorder import TRAJECTORY_COLUMNS
 from blindsearch.errors import BadInput
+from blindsearch.inputs import MAX_JSON_BYTES
 from blindsearch.scene import FEATURES, Scene
 from blindsearch.viz.dataset_view import (
     log_particles,
@@ -67,7 +70,6 @@ MODE_ARROW_LENGTH = 0.04
 COMMAND_SCALE = 0.5  # arrow length per m/s of commanded velocity (s)
 #: Limits on what a rollout directory's files may claim (see the module docstring).
 MAX_TRAJECTORY_ROWS = 10_000_000
-MAX_JSON_BYTES = 64 * 2**20
 MAX_PARTICLES_BYTES = 2 * 2**30
 
 
@@ -123,9 +125,11 @@ def read_rollouts(path: str | Path, load_particles: bool = True
         if traj.empty:
             raise BadInput("no rows (an empty trajectory)", tp)
         for c in traj.columns:
-            # Every column the view plots is numbers; 'mode' (text) and 'mode_weights'
-            # (lists) are the only others a rollout writes.
-            if c not in ("mode", "mode_weights") and not (
+            # The columns a rollout writes are numbers but 'mode' (text) and
+            # 'mode_weights' (lists); any extra column is the user's and not looked at.
+            if c not in TRAJECTORY_COLUMNS or c in ("mode", "mode_weights"):
+                continue
+            if not (
                     pd.api.types.is_numeric_dtype(traj[c]) or pd.api.types.is_bool_dtype(traj[c])):
                 raise BadInput(f"must be numbers, got {traj[c].dtype}", tp, f"column '{c}'")
         summary = _read_json(d / "summary.json") if (d / "summary.json").is_file() else {}
@@ -162,7 +166,9 @@ def _check_inside(path: Path, root: Path, source: Path | None = None,
 
     ``source`` and ``field``: the file and the field that named ``path``, for the message.
     """
-    if path.resolve().is_relative_to(root.resolve()):
+    from blindsearch.inputs import lies_inside
+
+    if lies_inside(path, root):
         return
     if source is None:
         raise BadInput(f"a link to outside the rollout directory {str(root)!r}", path)
