@@ -738,7 +738,10 @@ def test_dataset_row_counts_come_from_the_footer_before_reading(tmp_path, monkey
     def no_read(*a, **k):
         raise AssertionError("the episode table was read before its size was checked")
 
+    import pyarrow.parquet as pq
+
     monkeypatch.setattr(pd, "read_parquet", no_read)
+    monkeypatch.setattr(pq, "read_table", no_read)
     with pytest.raises(BadInput, match=r"episodes\.parquet: 3 episodes, more than the 2"):
         read_dataset(ds)
 

@@ -228,7 +228,11 @@ class Dataset:
             if n_rows > MAX_EPISODES:
                 raise BadInput(f"{n_rows} episodes, more than the {MAX_EPISODES} allowed",
                                ep_path)
-            self.episodes: pd.DataFrame = pd.read_parquet(ep_path)
+            # Full validation: text that is not UTF-8 would otherwise surface later, as
+            # a decode error wherever a column is first used.
+            table = pq.read_table(ep_path)
+            table.validate(full=True)
+            self.episodes: pd.DataFrame = table.to_pandas()
         except (OSError, ValueError, pa.ArrowException) as e:
             raise BadInput(f"cannot read episode table ({e})", ep_path) from None
         for c in ("episode_index", "length", "data_file", "row_group"):
@@ -392,7 +396,9 @@ class Dataset:
             if absent:
                 raise BadInput(f"frames lack columns {absent}", data_path, where)
         try:
-            return pf.read_row_group(rg, columns=None if columns is None else list(columns))
+            table = pf.read_row_group(rg, columns=None if columns is None else list(columns))
+            table.validate(full=True)
+            return table
         except (OSError, ValueError, pa.ArrowException) as e:
             raise BadInput(f"cannot read frames ({e})", data_path, where) from None
 

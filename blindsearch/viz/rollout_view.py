@@ -116,7 +116,9 @@ def read_rollouts(path: str | Path, load_particles: bool = True
         if n_rows > MAX_TRAJECTORY_ROWS:
             raise BadInput(f"{n_rows} rows, more than the {MAX_TRAJECTORY_ROWS} allowed", tp)
         try:
-            traj = pd.read_parquet(tp)
+            table = pq.read_table(tp)
+            table.validate(full=True)  # text that is not UTF-8 fails here, not later
+            traj = table.to_pandas()
         except Exception as e:  # noqa: BLE001 - any unreadable file is bad input
             raise BadInput(f"cannot read trajectory ({e})", tp) from None
         missing = [c for c in ("t", "x", "y", "z") if c not in traj]
