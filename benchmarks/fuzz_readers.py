@@ -66,6 +66,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--timeout", type=float, default=30.0, help="seconds per case (a hang)")
+    ap.add_argument("--only", nargs="*", help="readers whose name contains one of these")
     ap.add_argument("--json", type=Path, help="write the counts here")
     args = ap.parse_args()
 
@@ -73,7 +74,8 @@ def main() -> None:
     import fuzzing as fz
     from joblib import Parallel, delayed
 
-    names = [t.name for t in fz.targets()]
+    names = [t.name for t in fz.targets()
+             if not args.only or any(o in t.name for o in args.only)]
     rows = Parallel(n_jobs=args.workers)(
         delayed(fuzz_reader)(n, args.random, args.seed, args.timeout) for n in names)
     print("| reader | inputs tried | loaded | clean error (exit 2) | other |")

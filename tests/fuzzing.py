@@ -794,6 +794,25 @@ def _rehash_model(case: Path, rel: str, draw: Draw) -> None:
         pass
 
 
+def build_triples(d: Path, keep_dataset: bool = False) -> None:
+    """A small triples file as ``belief`` writes it (a synthetic dataset, 100 particles)."""
+    from blindsearch.cli import main
+
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        rc = main(["synth", "--out", str(d / "D"), "--subjects", "1", "--trials", "2",
+                   "--time-limit", "10", "--workers", "1", "--no-plot", "--quiet"])
+        rc = rc or main(["belief", str(d / "D"), "--out", str(d / "T.parquet"),
+                         "--particles", "100", "--workers", "1"])
+    if rc != 0:
+        raise RuntimeError("could not build the triples fixture")
+    if not keep_dataset:
+        shutil.rmtree(d / "D")
+
+
+def build_triples_with_dataset(d: Path) -> None:
+    build_triples(d, keep_dataset=True)
+
+
 def build_rollout(d: Path) -> None:
     from blindsearch.cli import main
 
@@ -802,6 +821,11 @@ def build_rollout(d: Path) -> None:
                    "--time-budget", "2", "--seed", "1", "--out", str(d / "roll")])
     if rc != 0:
         raise RuntimeError("could not build the rollout fixture")
+
+
+#: A fit small enough to run per case (K <= 3, one restart, 20 EM iterations).
+FIT_FAST = ["--k-max", "3", "--restarts", "1", "--workers", "1", "--max-iter", "20",
+            "--patience", "1", "--segmentation", "none"]
 
 
 def targets() -> list[Target]:
@@ -861,6 +885,16 @@ def targets() -> list[Target]:
                lambda case, out: ["view", str(case / "model"), "--rrd", str(out)],
                {"model/model.json": JSON_MUTATORS, "model/gmm.npz": NPZ_MUTATORS},
                ("model",), _check_file, after=_rehash_model),
+        Target("training triples (fit)", build_triples,
+               lambda case, out: ["fit", str(case / "T.parquet"), "--out", str(out),
+                                  *FIT_FAST],
+               {"T.parquet": PARQUET_MUTATORS, "T.parquet.config.json": JSON_MUTATORS},
+               ("T.parquet",), _check_model),
+        Target("training triples (view --belief)", build_triples_with_dataset,
+               lambda case, out: ["view", str(case / "D"), "--belief", str(case / "T.parquet"),
+                                  "--rrd", str(out), "--max-particles", "50"],
+               {"T.parquet": PARQUET_MUTATORS, "T.parquet.config.json": JSON_MUTATORS},
+               ("T.parquet",), _check_file),
         Target("rollout directory", build_rollout,
                lambda case, out: ["view", str(case / "roll"), "--rrd", str(out)],
                {"roll/summary.parquet": PARQUET_MUTATORS,

@@ -131,3 +131,19 @@ def test_cli(tiny_dataset, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "missing" in err and "--particles" in err
     assert not (tmp_path / "x.parquet").exists() and not (tmp_path / "y.parquet").exists()
+
+
+def test_params_from_a_file_are_type_checked():
+    from blindsearch.belief.reconstruct import ReconstructionParams
+    from blindsearch.errors import BadInput
+
+    p = ReconstructionParams(n_particles=50, bandwidth=0.02)
+    assert ReconstructionParams.from_dict(p.as_dict()) == p
+    for bad, where in (({"motion_fraction": [1, 2]}, "params.motion_fraction"),
+                       ({"n_particles": 10.5}, "params.n_particles"),
+                       ({"n_particles": True}, "params.n_particles"),
+                       ({"bandwidth": float("nan")}, "params.bandwidth"),
+                       ({"kernel": 3}, "params.kernel"),
+                       ({"nope": 1}, "params")):
+        with pytest.raises(BadInput, match=f"field '{where}'"):
+            ReconstructionParams.from_dict(bad, "cfg.json")

@@ -210,3 +210,13 @@ def test_cli_fit_writes_a_complete_model_directory(tmp_path, capsys):
     assert not (tmp_path / "m2").exists()
     (tmp_path / "junk.parquet").write_bytes(b"not parquet")
     assert main(["fit", str(tmp_path / "junk.parquet"), "--out", str(tmp_path / "m3")]) == 2
+
+
+def test_values_too_large_to_fit_are_refused_naming_row_and_column():
+    t = synthetic_triples(200, np.random.default_rng(0))
+    t.loc[17, "by"] = 1e308  # finite, but its square overflows the EM
+    with pytest.raises(BadInput, match=r"row 17, column 'by': 1e\+308 is beyond"):
+        training_matrix(t)
+    t.loc[17, "by"] = np.nan  # a missing value is a dropped row, as before
+    X, keep, _ = training_matrix(t)
+    assert not keep[17] and np.isfinite(X).all()

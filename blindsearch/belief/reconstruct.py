@@ -91,6 +91,28 @@ class ReconstructionParams:
     def as_dict(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
+    @classmethod
+    def from_dict(cls, data: Any, source: str | Path = "<params>") -> ReconstructionParams:
+        """Settings read back from a file (a triples config's ``params``), each checked to
+        have its field's type (an int, a finite number, a string): :class:`BadInput`
+        naming the field otherwise."""
+        if not isinstance(data, dict):
+            raise BadInput("must be a JSON object of settings", source, "field 'params'")
+        known = {f.name: f for f in fields(cls)}
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            raise BadInput(f"unknown settings {unknown}", source, "field 'params'")
+        for name, v in data.items():
+            kind = type(getattr(cls, name))
+            ok = (isinstance(v, str) if kind is str else
+                  isinstance(v, int) and not isinstance(v, bool) if kind is int else
+                  isinstance(v, int | float) and not isinstance(v, bool)
+                  and np.isfinite(float(v)))
+            if not ok:
+                raise BadInput(f"must be {'a string' if kind is str else 'a number'}, got "
+                               f"{v!r:.40}", source, f"field 'params.{name}'")
+        return cls(**data)
+
 
 def _directions(pos: np.ndarray, t: np.ndarray, window: float, still_speed: float
                 ) -> tuple[np.ndarray, np.ndarray]:

@@ -62,7 +62,13 @@ BELIEF_COLUMNS = ("bx", "by", "bz")
 SegmentRule = Callable[[Any], np.ndarray]
 
 
+#: Largest magnitude a training value may have (positions in m, U in nats, directions):
+#: beyond it the EM's squares overflow, so such a file is refused, not fitted.
+MAX_TRIPLE_VALUE = 1e6
+
+
 # ---- segmentation rules --------------------------------------------------------------
+
 def is_air(triples: Any, threshold: float = 0.5) -> np.ndarray:
     """(N,) bool: the real sensation says the hand is in the air (``s_air > threshold``)."""
     return np.asarray(triples["s_air"], dtype=np.float64) > threshold
@@ -181,6 +187,13 @@ def training_matrix(triples: Any, u_feature: str = "H_upper",
         raw = np.column_stack([np.asarray(triples[c], dtype=np.float64) for c in need])
     except (TypeError, ValueError) as e:
         raise BadInput(f"non-numeric training column ({e})", source) from None
+    with np.errstate(invalid="ignore"):
+        big = np.abs(raw) > MAX_TRIPLE_VALUE  # NaN rows are dropped below, not refused
+    if big.any():
+        i, j = (int(v[0]) for v in np.nonzero(big))
+        raise BadInput(f"{raw[i, j]:g} is beyond +-{MAX_TRIPLE_VALUE:g} (metres and nats are "
+                       "small numbers: another unit, or a damaged file?)", source,
+                       f"row {i}, column '{need[j]}'")
     keep = np.all(np.isfinite(raw), axis=1)
     if "moving" in columns:
         keep &= np.asarray(triples["moving"], dtype=bool)

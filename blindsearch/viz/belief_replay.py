@@ -96,11 +96,7 @@ def replay_episode(frames: pd.DataFrame, scene: Scene, triples: str | Path, epis
     from blindsearch.belief.tracker import BeliefTracker
 
     cfg = read_triples_config(triples)
-    try:
-        p = ReconstructionParams(**cfg.get("params", {}))
-    except TypeError as e:
-        raise BadInput(f"unknown reconstruction setting ({e})",
-                       str(triples) + ".config.json", "params") from None
+    p = ReconstructionParams.from_dict(cfg.get("params", {}), str(triples) + ".config.json")
     # Sizes from a file are checked before the tracker allocates its particles.
     for name, v, lo, hi in (("params.n_particles", p.n_particles, 1, MAX_REPLAY_PARTICLES),
                             ("seed", cfg["seed"], 0, 2**128)):
@@ -115,13 +111,18 @@ def replay_episode(frames: pd.DataFrame, scene: Scene, triples: str | Path, epis
     fidx = frames["frame_index"].to_numpy(np.int64)[valid] if "frame_index" in frames \
         else np.flatnonzero(valid)
     sens = scene.sensation(pos) if len(pos) else np.zeros((0, 4))
-    tracker = BeliefTracker(
-        scene, p.n_particles, rng, init=_init(scene, (meta or {}).get("start_region"), p.init),
-        motion=MotionModel(p.motion_diffusion, p.motion_fraction),
-        bandwidth=p.bandwidth, covariance_floor=p.covariance_floor,
-        likelihood_floor=p.likelihood_floor, jitter_cap=p.jitter_cap, n_moves=p.n_moves,
-        uniform_fraction=p.uniform_fraction, resample_threshold=p.resample_threshold,
-        resampler=p.resampler)
+    try:
+        tracker = BeliefTracker(
+            scene, p.n_particles, rng,
+            init=_init(scene, (meta or {}).get("start_region"), p.init),
+            motion=MotionModel(p.motion_diffusion, p.motion_fraction),
+            bandwidth=p.bandwidth, covariance_floor=p.covariance_floor,
+            likelihood_floor=p.likelihood_floor, jitter_cap=p.jitter_cap, n_moves=p.n_moves,
+            uniform_fraction=p.uniform_fraction, resample_threshold=p.resample_threshold,
+            resampler=p.resampler)
+    except ValueError as e:  # settings of the right type the filter refuses (a negative floor)
+        raise BadInput(f"settings the filter refuses ({e})", str(triples) + ".config.json",
+                       "field 'params'") from None
     n = len(pos)
     keep_parts = max_particles != 0
     sel = decimate_indices(p.n_particles, max_particles)

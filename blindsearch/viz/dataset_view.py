@@ -93,17 +93,25 @@ class EpisodeData:
 def read_triples_episode(triples: str | Path, episode: int) -> pd.DataFrame:
     """Rows of ``episode`` from a triples file (``blindsearch belief``), ordered by frame."""
     import pyarrow as pa
+    import pyarrow.parquet as pq
 
     path = Path(triples)
     if not path.is_file():
         raise BadInput("no such triples file", path)
     try:
-        df = pd.read_parquet(path, filters=[("episode_index", "==", int(episode))])
-    except (OSError, pa.ArrowInvalid, ValueError) as e:
-        raise BadInput(f"cannot read triples ({e})", path) from None
+        table = pq.read_table(path, filters=[("episode_index", "==", int(episode))])
+        table.validate(full=True)
+        df = table.to_pandas()
+    except (OSError, ValueError, KeyError, pa.ArrowException) as e:  # a text episode_index too
+        msg = str(e).splitlines()[0] if str(e) else ""
+        raise BadInput(f"cannot read triples ({type(e).__name__}: {msg})", path) from None
     missing = [c for c in TRIPLES_REQUIRED if c not in df]
     if missing:
         raise BadInput(f"missing columns {missing}", path)
+    for c in (*TRIPLES_REQUIRED, "H_lower", "H_upper", "ess", "err", "sigma_max", "n_modes"):
+        if c in df and not (pd.api.types.is_numeric_dtype(df[c])
+                            or pd.api.types.is_bool_dtype(df[c])):
+            raise BadInput(f"must be numbers, got {df[c].dtype}", path, f"column '{c}'")
     if df.empty:
         raise BadInput(f"no rows for episode {episode}", path)
     return df.sort_values("frame_index").reset_index(drop=True)
