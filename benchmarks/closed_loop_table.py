@@ -4,8 +4,8 @@ Runs ``blindsearch rollout``'s function (:func:`blindsearch.control.run_rollouts
 configuration, with the same seed, so run i of every configuration starts from the same
 point (the scene's start regions in turn: front, left, right, above), and prints one
 markdown table: successes per region, all of them with the Wilson 95 % interval
-(``scipy.stats.binomtest``), the median path length and time of the runs that reached the
-block, and how often the reflexes started per run.
+(``blindsearch.stats.success_interval``), the median path length and time of the runs
+that reached the block, and how often the reflexes started per run.
 
 Usage::
 
@@ -24,11 +24,11 @@ import time
 from pathlib import Path
 
 import pandas as pd
-from scipy.stats import binomtest
 
 from blindsearch.control import run_rollouts
 from blindsearch.control.reflexes import reflex_names
 from blindsearch.scene import Scene
+from blindsearch.stats import success_interval
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_CONFIGS = "gmr,gmr:none,hybrid,greedy,greedy:all,infogain"
@@ -39,13 +39,13 @@ def row(name: str, reflexes: list[str], table: pd.DataFrame, regions: list[str])
     at = {r: table["start_region"] == r for r in regions}
     cells = [f"{int(ok[at[r]].sum())}/{int(at[r].sum())}" for r in regions]
     k, n = int(ok.sum()), len(table)
-    ci = binomtest(k, n).proportion_ci(method="wilson")
+    lo, hi = success_interval(k, n)
     path = table.loc[ok, "path_length"].median()
     t = table.loc[ok, "time"].median()
     acts = [f"{r} {table[f'reflex_{r}_activations'].mean():.1f}" for r in reflexes
             if f"reflex_{r}_activations" in table]
     return (f"| {name} | {', '.join(reflexes) or 'none'} | " + " | ".join(cells)
-            + f" | **{k}/{n}** ({100 * ci.low:.0f}-{100 * ci.high:.0f} %) | {path:.2f} | "
+            + f" | **{k}/{n}** ({100 * lo:.0f}-{100 * hi:.0f} %) | {path:.2f} | "
             f"{t:.1f} | {', '.join(acts) or '-'} |")
 
 
