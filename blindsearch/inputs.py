@@ -7,6 +7,7 @@ accepted, as editors on Windows write one), and a document that is not an object
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -56,3 +57,9 @@ def lies_inside(path: str | Path, root: str | Path) -> bool:
         return Path(path).resolve().is_relative_to(Path(root).resolve())
     except (OSError, RuntimeError):
         raise BadInput("a loop of symbolic links (or an unreadable one)", path) from None
+
+
+def file_sha256(path: str | Path) -> str:
+    """The SHA-256 of a file's bytes, read in blocks (triples, recordings: any size)."""
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()

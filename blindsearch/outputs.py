@@ -122,8 +122,7 @@ _OWN_TEMPS: set[str] = set()
 
 
 def _in_own_temporary(directory: Path) -> bool:
-    d = os.path.abspath(directory)
-    return any(d == t or d.startswith(t + os.sep) for t in _OWN_TEMPS)
+    return any(_inside(directory, Path(t)) for t in _OWN_TEMPS)
 
 
 def remove_stale_temps(path: str | Path, key: str | None = None,

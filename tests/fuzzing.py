@@ -193,34 +193,42 @@ def edit_value(data: bytes, draw: Draw) -> bytes:
     return b"".join(ls)
 
 
+def _width(data: bytes, sep: bytes) -> int:
+    return max((len(_split(ln, sep)[0]) for ln in _lines(data)), default=0)
+
+
+def _each_row(data: bytes, sep: bytes, change: Callable[[list[bytes]], None]) -> bytes:
+    """``change`` applied to the cells of every line, in place."""
+    out = []
+    for ln in _lines(data):
+        cells, end = _split(ln, sep)
+        change(cells)
+        out.append(sep.join(cells) + end)
+    return b"".join(out)
+
+
 def swap_columns(data: bytes, draw: Draw, sep: bytes = b",") -> bytes:
-    ls = _lines(data)
-    width = max((len(_split(ln, sep)[0]) for ln in ls), default=0)
+    width = _width(data, sep)
     if width < 2:
         return data
     j, k = draw(width), draw(width)
-    out = []
-    for ln in ls:
-        cells, end = _split(ln, sep)
+
+    def swap(cells: list[bytes]) -> None:
         if max(j, k) < len(cells):
             cells[j], cells[k] = cells[k], cells[j]
-        out.append(sep.join(cells) + end)
-    return b"".join(out)
+    return _each_row(data, sep, swap)
 
 
 def drop_column(data: bytes, draw: Draw, sep: bytes = b",") -> bytes:
-    ls = _lines(data)
-    width = max((len(_split(ln, sep)[0]) for ln in ls), default=0)
+    width = _width(data, sep)
     if width < 1:
         return data
     j = draw(width)
-    out = []
-    for ln in ls:
-        cells, end = _split(ln, sep)
+
+    def drop(cells: list[bytes]) -> None:
         if j < len(cells):
             del cells[j]
-        out.append(sep.join(cells) + end)
-    return b"".join(out)
+    return _each_row(data, sep, drop)
 
 
 def reverse_rows(data: bytes, draw: Draw) -> bytes:

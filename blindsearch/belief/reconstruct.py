@@ -19,7 +19,6 @@ still frames keep NaN directions and ``moving = False``, and are filtered all th
 
 from __future__ import annotations
 
-import hashlib
 import time
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -260,6 +259,7 @@ def reconstruct_dataset(dataset_path: str | Path, out_path: str | Path, *,
     Returns the triples DataFrame.
     """
     from blindsearch.ingest.dataset import read_dataset
+    from blindsearch.inputs import file_sha256
     from blindsearch.outputs import atomic_path, write_config
     from blindsearch.parallel import map_tasks, resolve_workers
 
@@ -294,8 +294,7 @@ def reconstruct_dataset(dataset_path: str | Path, out_path: str | Path, *,
         {c: np.zeros(0) for c in TRIPLE_COLUMNS}, 0)
     with atomic_path(out_path) as tmp:
         df.to_parquet(tmp, index=False)
-        with open(tmp, "rb") as f:
-            digest = hashlib.file_digest(f, "sha256").hexdigest()
+        digest = file_sha256(tmp)
     cpu = float(sum(r[1] for r in results))
     # Two files, two renames: a run killed between them leaves new triples beside the
     # previous run's config, which the digest exposes (read_triples_config checks it).

@@ -9,13 +9,13 @@ renamed at the end): ``model.json`` + ``gmm.npz`` (see :mod:`blindsearch.models.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import sys
 import warnings
 from pathlib import Path
 
 from blindsearch.argtypes import unit_or_keyword
 from blindsearch.errors import BadInput
+from blindsearch.inputs import file_sha256, read_json_object
 from blindsearch.provenance import stamp
 
 U_FEATURE_CHOICES = ("H_upper", "sigma_max", "H_lower")
@@ -91,18 +91,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_import)
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def _scene_from_config(triples: Path) -> str:
     cfg = triples.with_name(triples.name + ".config.json")
-    from blindsearch.inputs import read_json_object
-
     try:  # only a default for the model's scene name: an unreadable config gives none
         data = read_json_object(cfg)
     except BadInput:
@@ -149,7 +141,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
         n_restarts_chosen=args.restarts, patience=args.patience,
         max_iter=args.max_iter, final_max_iter=args.final_max_iter, seed=args.seed,
         workers=workers, scene_name=scene_name, source=str(path),
-        provenance={"triples_file": str(path.resolve()), "triples_sha256": _sha256(path)},
+        provenance={"triples_file": str(path.resolve()), "triples_sha256": file_sha256(path)},
         u_floor_quantile=args.u_floor_quantile)
     config = {
         "command": "fit", "triples": str(path.resolve()), "out": str(args.out),

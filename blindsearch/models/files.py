@@ -155,7 +155,6 @@ def load(path: str | Path) -> PolicyModel:
     header_path, _ = _paths(path, for_writing=False)
     if not header_path.is_file():
         raise BadInput("no model header here", header_path)
-    _check_size(header_path, MAX_HEADER_BYTES, "a model header")
     header = read_json_object(header_path, MAX_HEADER_BYTES)
     if header.get("format") != FORMAT:
         raise BadInput(f"not a {FORMAT} file", header_path, "field 'format'")

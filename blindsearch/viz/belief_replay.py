@@ -20,7 +20,6 @@ whole number from 0 to 2**128.
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +28,7 @@ import pandas as pd
 
 from blindsearch.belief.reconstruct import MAX_PARTICLES
 from blindsearch.errors import BadInput
-from blindsearch.inputs import read_json_object
+from blindsearch.inputs import file_sha256, read_json_object
 from blindsearch.scene import Scene, StartRegion
 from blindsearch.viz.shapes import PackedMixtures, PackedParticles, decimate_indices
 
@@ -46,12 +45,10 @@ def read_triples_config(triples: str | Path) -> dict[str, Any]:
                        "filter; use --no-particles for the summaries only)", path)
     cfg = read_json_object(path)
     want = cfg.get("output_sha256")
-    if isinstance(want, str) and Path(triples).is_file():
-        with open(triples, "rb") as f:
-            if hashlib.file_digest(f, "sha256").hexdigest() != want:
-                raise BadInput("is not the configuration of these triples (their SHA-256 "
-                               "differs: a belief run interrupted between its two files?)",
-                               path, "field 'output_sha256'")
+    if isinstance(want, str) and Path(triples).is_file() and file_sha256(triples) != want:
+        raise BadInput("is not the configuration of these triples (their SHA-256 differs: a "
+                       "belief run interrupted between its two files?)", path,
+                       "field 'output_sha256'")
     if "seed" not in cfg or not isinstance(cfg.get("params", {}), dict):
         raise BadInput("missing 'seed' or 'params'", path)
     return cfg

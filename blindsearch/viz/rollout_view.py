@@ -55,7 +55,7 @@ import pyarrow.parquet as pq
 
 from blindsearch.control.recorder import TRAJECTORY_COLUMNS
 from blindsearch.errors import BadInput
-from blindsearch.inputs import MAX_JSON_BYTES
+from blindsearch.inputs import lies_inside, read_json_object
 from blindsearch.scene import FEATURES, Scene
 from blindsearch.viz.dataset_view import (
     log_particles,
@@ -103,7 +103,7 @@ def read_rollouts(path: str | Path, load_particles: bool = True
     cfg_path = _config_path(p)
     if cfg_path.is_file():
         _check_inside(cfg_path, cfg_path.parent)
-    config = _read_json(cfg_path) if cfg_path.is_file() else {}
+    config = read_json_object(cfg_path) if cfg_path.is_file() else {}
     runs = []
     for d in run_dirs:
         tp = d / "trajectory.parquet"
@@ -134,7 +134,8 @@ def read_rollouts(path: str | Path, load_particles: bool = True
             if not (
                     pd.api.types.is_numeric_dtype(traj[c]) or pd.api.types.is_bool_dtype(traj[c])):
                 raise BadInput(f"must be numbers, got {traj[c].dtype}", tp, f"column '{c}'")
-        summary = _read_json(d / "summary.json") if (d / "summary.json").is_file() else {}
+        summary = read_json_object(d / "summary.json") if (d / "summary.json").is_file() \
+            else {}
         parts = None
         pp = d / "particles.npz"
         if load_particles and pp.is_file():
@@ -151,12 +152,6 @@ def read_rollouts(path: str | Path, load_particles: bool = True
     return runs, config
 
 
-def _read_json(path: Path) -> dict[str, Any]:
-    from blindsearch.inputs import read_json_object
-
-    return read_json_object(path, MAX_JSON_BYTES)
-
-
 def _config_path(p: Path) -> Path:
     """The rollout's ``config.json``: in ``p``, or beside it when ``p`` is one run."""
     return (p / "config.json") if (p / "config.json").is_file() else (p.parent / "config.json")
@@ -168,8 +163,6 @@ def _check_inside(path: Path, root: Path, source: Path | None = None,
 
     ``source`` and ``field``: the file and the field that named ``path``, for the message.
     """
-    from blindsearch.inputs import lies_inside
-
     if lies_inside(path, root):
         return
     if source is None:
