@@ -74,8 +74,10 @@ def scenario():
 
 
 def _run(scene, moves, z, **params):
+    # The mechanisms under the default, without its regeneration (tested against the
+    # GridFilter in test_belief_oracle.py).
     pf = ParticleFilter(scene, 20000, np.random.default_rng(0), uniform_fraction=EPS,
-                        likelihood_floor=FLOOR, **params)
+                        likelihood_floor=FLOOR, **{"regenerate_threshold": 0.0, **params})
     pf.update(z[0])
     out = []
     for k, d in enumerate(moves, start=1):
@@ -150,7 +152,7 @@ def test_a_false_belief_recovers_through_the_uniform_component_as_the_exact_filt
     scene, z, truth, posts, grid_mass = _grid_filter(moves, wrong)
     rng = np.random.default_rng(0)
     pf = ParticleFilter(scene, 20000, rng, init=wrong[0] + rng.random((20000, 3)) * 0.01,
-                        uniform_fraction=EPS, likelihood_floor=FLOOR)
+                        uniform_fraction=EPS, likelihood_floor=FLOOR, regenerate_threshold=0.0)
     pf.update(z[0])
     means = []
     for k, d in enumerate(moves, start=1):

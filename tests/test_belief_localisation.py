@@ -74,13 +74,32 @@ def test_corner_then_edge_localises(scene):
     assert LOCALISE_SEEDS - len(failed) >= LOCALISE_AT_LEAST, f"seeds {failed} did not localise"
 
 
-# The paper's false-belief experiment (localised on the far edge by PATH, the hand moved
-# 47 cm to the middle of the table, then along x to an edge, along it to a corner, along the
-# next edge) used to be a test here on seed 0, the first of seeds 0-23 that recovers. Over
-# seeds 0-119 the belief re-converges on the truth within that search in 39 (Wilson 95 %:
-# 0.25 to 0.41); the others settle on a mirror image of the table (under it, or along another
-# edge) that explains every touch since the move as well as the truth. A rate test with a
-# false-failure probability below 1e-3 would need 25 or more seeds at 4 s each, so the
-# mechanism, a false belief recovering through the uniform re-draws, is tested against the
-# exact grid filter instead (test_belief_grid.py,
-# test_a_false_belief_recovers_through_the_uniform_component_as_the_exact_filter_does).
+def test_a_false_belief_on_the_surface_splits_like_the_exact_posterior(scene):
+    """The paper's false-belief experiment on the surface: localised on the far edge by
+    PATH, the hand is moved unseen 47 cm to the middle of the table, then searches along x
+    to an edge, along it to a corner and along the next edge. Every move since is
+    horizontal, so the table's top and its underside explain every touch equally well:
+    the exact grid filter ends with 0.4996 of its mass within 2 cm of the hand and 0.4996
+    within 2 cm of its mirror image under the table (5 mm cells, measured once: 2 min). The
+    particle filter must split the same way and put nothing elsewhere (seeds 0-5 measured:
+    0.44 to 0.60 on top, 0.37 to 0.56 underneath, at most 0.04 elsewhere). Before the
+    regeneration from the motion history it settled on one mirror image or another (the
+    truth in 39 of 120 seeds). At least 3 of 4 seeds (6 of 6 measured)."""
+    corner = [0.248, -0.348, 0.03]
+    second = _segments([-0.05, -0.1, 0.03], [0.248, -0.1, 0.03], corner)
+    second = np.vstack([second, np.repeat([corner], 10, axis=0),
+                        _segments(corner, [0.1, -0.348, 0.03])[1:]])
+    truth = second[-1]
+    mirror = truth * [1.0, 1.0, 0.0] + [0.0, 0.0, -0.03]
+    ok = 0
+    for seed in range(4):
+        tr = BeliefTracker(scene, 1000, np.random.default_rng(seed),
+                           init=scene.start_region("above"))
+        assert _run(tr, PATH, scene)[-1, 1] < 0.02
+        tr.step(np.zeros(3), scene.sensation(second[:1])[0])  # the unseen move
+        _run(tr, second, scene)
+        x, w = tr.particles, tr.weights
+        top = w[np.linalg.norm(x - truth, axis=1) < 0.02].sum()
+        under = w[np.linalg.norm(x - mirror, axis=1) < 0.02].sum()
+        ok += top + under > 0.9 and min(top, under) > 0.25
+    assert ok >= 3, ok

@@ -152,8 +152,10 @@ def test_underflowing_likelihoods_are_weighed_in_log_space(scene):
     for seed in SEEDS:
         # No resampling, so the weights after the update are the posterior's, comparable
         # with scipy's softmax of the log-likelihoods.
+        # No regeneration either: the test is of the update's arithmetic.
         pf = ParticleFilter(scene, 500, seed, model=UnderflowModel(scene),
-                            resample_threshold=0.0, uniform_fraction=0.0)
+                            resample_threshold=0.0, uniform_fraction=0.0,
+                            regenerate_threshold=0.0)
         pf.predict(np.zeros(3), 0.0)
         pf.update(z)
         assert_filter_ok(pf)

@@ -24,6 +24,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--init", choices=("region", "workspace"), default="region",
                    help="initial belief: the episode's start region (default) or the "
                         "whole workspace")
+    p.add_argument("--filter", choices=("particles", "grid"), default="particles",
+                   help="belief filter: the particle filter (default) or the exact grid "
+                        "filter (5 mm cells; ~30x slower a step: a reference)")
     p.add_argument("--bandwidth", type=float, default=0.03,
                    help="mean-shift bandwidth of the belief GMM, m (default 0.03)")
     p.add_argument("--motion-fraction", type=float, default=0.1,
@@ -45,7 +48,7 @@ def cmd_belief(args: argparse.Namespace) -> int:
     df = reconstruct_dataset(args.dataset, args.out, n_particles=args.particles,
                              seed=args.seed, workers=args.workers, init=args.init,
                              bandwidth=args.bandwidth, motion_fraction=args.motion_fraction,
-                             motion_diffusion=args.motion_diffusion)
+                             motion_diffusion=args.motion_diffusion, filter=args.filter)
     n_ep = df["episode_index"].nunique() if len(df) else 0
     print(f"{args.out}: {len(df)} frames of {n_ep} episodes, {int(df['moving'].sum())} "
           f"triples; median |x̂ - x| {df['err'].median() * 100:.1f} cm", file=sys.stderr)

@@ -20,7 +20,15 @@ One step is :meth:`ParticleFilter.predict` then :meth:`ParticleFilter.update`:
    all had zero weight), the belief is *totally degenerate*: it is reinitialised
    uniformly over the workspace and weighted by the same observation, and ``n_reinit``
    counts it. Weights never become NaN.
-3. When ESS = 1 / sum w^2 falls below ``resample_threshold * N`` (default N/2) the
+3. When the observation surprises the belief (its predictive likelihood
+   ``sum w p(z | x)`` is below ``regenerate_threshold``, default 0.25, or nobody explains
+   it), the particle set is **regenerated**: ``regenerate_factor * N`` candidates drawn
+   where the touch says the hand can be (:mod:`blindsearch.belief.proposal`), weighted by
+   the likelihood and the posterior density the motion history gives
+   (:meth:`ParticleFilter.posterior_logdensity`), N resampled from them and moved (4.).
+   On first contact a handful of particles would otherwise survive and their
+   descendants become the belief, often on a mirror image the motion rules out.
+4. When ESS = 1 / sum w^2 falls below ``resample_threshold * N`` (default N/2) the
    particles are resampled (systematic by default; any
    :mod:`blindsearch.belief.resampling` scheme or callable) and moved: ``n_moves``
    Metropolis steps (default 2) whose proposal is the regularisation jitter (Epanechnikov
@@ -42,6 +50,7 @@ import numpy as np
 from blindsearch.belief.em import component_logpdf, labelled_moments
 from blindsearch.belief.kernels import KERNELS, jitter_matrix
 from blindsearch.belief.models import TouchModel
+from blindsearch.belief.proposal import feature_pool
 from blindsearch.belief.resampling import Resampler, get_resampler
 from blindsearch.scene import Box, Scene, StartRegion
 
@@ -156,6 +165,22 @@ class ParticleFilter:
         re-draws mostly land where the observation rules them out (off the edge that is
         felt) and die, which is why a false belief re-converged so rarely with 1 % of
         N = 1000 (docs/belief.md).
+    history : int
+        Checkpoints of the motion history kept (default 400; 0: none, and the
+        regeneration weighs by the current sensation only).
+    history_spacing : float
+        Travel between checkpoints (m, default 0.005); a checkpoint is also kept whenever
+        the felt feature changes.
+    move_history : int
+        Last checkpoints the resample-move steps also score (default 0: the current
+        likelihood only).
+    regenerate_threshold : float
+        Regenerate when the predictive likelihood of a sensation falls below it (default
+        0.25; 0: never, the filter as it was before the regeneration, bit for bit).
+    regenerate_factor : int
+        Candidates per particle at a regeneration (default 10).
+    pool_cell : float
+        Cell of the feature proposal the candidates are drawn from (m, default 0.0025).
     """
 
     def __init__(self, scene: Scene, n_particles: int = 1000,
@@ -165,7 +190,10 @@ class ParticleFilter:
                  resample_threshold: float = 0.5, resampler: str | Resampler = "systematic",
                  kernel: str = "epanechnikov", jitter_cap: float | None = 0.03,
                  n_moves: int = 2, uniform_fraction: float = 0.01,
-                 degeneracy_threshold: float = 0.1, redraw_pool: int = 200):
+                 degeneracy_threshold: float = 0.1, redraw_pool: int = 200,
+                 history: int = 400, history_spacing: float = 0.005, move_history: int = 0,
+                 regenerate_threshold: float = 0.25, regenerate_factor: int = 10,
+                 pool_cell: float = 0.0025):
         if n_particles < 2:
             raise ValueError("n_particles must be at least 2")
         if kernel not in KERNELS:
@@ -196,6 +224,18 @@ class ParticleFilter:
         # eps >= 0.75 every particle was re-drawn and the rescaling divided by zero).
         self.n_uniform = min(self.n_uniform, self.n - 1)
         self.redraw_pool = int(redraw_pool)
+        if history < 0 or move_history < 0 or not history_spacing > 0:
+            raise ValueError("history and move_history must be >= 0, history_spacing > 0")
+        if not 0.0 <= regenerate_threshold <= 1.0 or regenerate_factor < 1:
+            raise ValueError("regenerate_threshold must be in [0, 1], regenerate_factor >= 1")
+        if not pool_cell > 0:
+            raise ValueError("pool_cell must be positive")
+        self.history = int(history)
+        self.history_spacing = float(history_spacing)
+        self.move_history = int(move_history)
+        self.regenerate_threshold = float(regenerate_threshold)
+        self.regenerate_factor = int(regenerate_factor)
+        self.pool_cell = float(pool_cell)
         self._shell: tuple[Box | None, float] | None = None
         self.reset(init)
 
@@ -214,6 +254,27 @@ class ParticleFilter:
         self.reinit = False
         self.acceptance = float("nan")
         self.ess_observed = float(self.n)
+        self.regenerated = False
+        self.n_regenerate = 0
+        self.log_evidence = 0.0
+        self.predictive = 1.0
+        # The motion history: checkpoints (cumulative displacement, sensation, travel, step,
+        # evidence) every ``history_spacing`` of travel, the last ``history`` of them.
+        self._cum = np.zeros(3)
+        self._travel = 0.0
+        self._hist_cum: list[np.ndarray] = []
+        self._hist_z: list[np.ndarray] = []
+        self._hist_travel: list[float] = []
+        self._hist_steps: list[int] = []
+        self._hist_evidence: list[float] = []
+        self._history_truncated = False
+        if isinstance(init, StartRegion):
+            init = init.box
+        if init is None or isinstance(init, Box):
+            self._init_box = init
+        else:  # given points: their bounding box, grown by 5 mm
+            self._init_box = Box.from_bounds(self._x.min(axis=0) - 0.005,
+                                             self._x.max(axis=0) + 0.005)
 
     @property
     def particles(self) -> np.ndarray:
@@ -300,6 +361,8 @@ class ParticleFilter:
         if not np.all(np.isfinite(d)):
             raise ValueError("displacement must be finite")
         self._x += d
+        self._cum = self._cum + d
+        self._travel += float(np.linalg.norm(d))
         if noise_std > 0:
             self._x += self.rng.normal(0.0, float(noise_std), size=self._x.shape)
         m = self.n_uniform
@@ -331,6 +394,7 @@ class ParticleFilter:
         self.n_steps += 1
         self.resampled = False
         self.reinit = False
+        self.regenerated = False
         ll = self.model.loglik(self._x, z)
         redrawn, self._redrawn = self._redrawn, None
         log_z = None
@@ -345,20 +409,173 @@ class ParticleFilter:
             # infeasible last step) while the weighted ones have just become impossible:
             # the posterior is 0/0 (normalising gave NaN weights), the belief is wrong.
             degenerate = not np.max(logw) > -np.inf
+        # The predictive likelihood of z, sum w p(z | x): how well the belief expected it.
+        log_pred = _logsumexp(logw) if not degenerate else self.model.log_floor
+        self.predictive = float(np.exp(log_pred))
         if degenerate:
-            # Nobody explains the observation: the belief is wrong. Start again from a
-            # uniform belief weighted by this observation.
             self.reinit = True
             self.n_reinit += 1
+        regenerate = self.regenerate_threshold > 0 and (
+            degenerate or self.predictive < self.regenerate_threshold)
+        if regenerate:
+            self._regenerate(z)
+        else:
+            if degenerate:
+                # Nobody explains the observation: the belief is wrong. Start again from a
+                # uniform belief weighted by this observation.
+                self._x = sample_uniform_feasible(self.scene, self.scene.workspace, self.n,
+                                                  self.rng)
+                ll = self.model.loglik(self._x, z)
+                logw = np.where(np.isfinite(ll), ll, -np.inf)
+                if not np.any(np.isfinite(logw)):
+                    logw = np.zeros(self.n)
+            self._set_logw(logw)
+            self.ess_observed = self.ess
+            if self.ess_observed < self.resample_threshold * self.n:
+                self._resample_move(z)
+        self.log_evidence += max(log_pred, self.model.log_floor)
+        self._remember(z)
+
+    # ------------------------------------------------------------------ history
+    def _remember(self, z: np.ndarray) -> None:
+        """Keep ``z`` as a checkpoint when the hand has moved ``history_spacing`` since the
+        last one or the felt feature has changed; keep the last ``history`` of them."""
+        if self.history <= 0:
+            return
+        if self._hist_z:
+            moved = self._travel - self._hist_travel[-1] >= self.history_spacing
+            changed = int(np.argmax(z)) != int(np.argmax(self._hist_z[-1]))
+            if not (moved or changed):
+                return
+        self._hist_cum.append(self._cum.copy())
+        self._hist_z.append(z.copy())
+        self._hist_travel.append(self._travel)
+        self._hist_steps.append(self.n_steps)
+        self._hist_evidence.append(self.log_evidence)
+        if len(self._hist_z) > self.history:
+            self._history_truncated = True
+            for h in (self._hist_cum, self._hist_z, self._hist_travel, self._hist_steps,
+                      self._hist_evidence):
+                del h[0]
+
+    def history_loglik(self, points: np.ndarray, last: int | None = None) -> np.ndarray:
+        """(N,) log-likelihood of the last ``last`` (default all) remembered sensations
+        along each point's path back: the recorded displacements undone (the motion noise
+        over the window is neglected), each checkpoint's sensation scored there by the
+        touch model, at least the floor (a path back through a solid scores the floor).
+        On the table's far edge, reached by the same motion, the path back leaves the
+        table where the surface was felt: this is what tells a position from its mirror
+        images."""
+        pts = np.atleast_2d(points)
+        out = np.zeros(len(pts))
+        k = len(self._hist_z) if last is None else min(int(last), len(self._hist_z))
+        floor = self.model.log_floor
+        for j in range(len(self._hist_z) - k, len(self._hist_z)):
+            back = pts - (self._cum - self._hist_cum[j])
+            out += np.maximum(self.model.loglik(back, self._hist_z[j]), floor)
+        return out
+
+    def posterior_logdensity(self, points: np.ndarray) -> np.ndarray:
+        """(N,) log of the posterior density before this step's observation, up to a
+        constant, from the remembered history alone (not from the particles).
+
+        The transition kernel ``(1 - eps) N(x + d, sigma^2) + eps U`` makes the posterior a
+        mixture over when the hand last "jumped" (a re-draw from U): either never (the
+        initial belief at the path's start, then every checkpoint) or in the interval
+        before checkpoint ``k`` (the uniform density, the evidence ``p(z_1..z_k)`` the filter
+        had accumulated by then, then the checkpoints after ``k``). With the motion noise
+        neglected along the path back, each term is a product of touch likelihoods, and
+        the sum is accumulated from the newest checkpoint backwards; candidates that fall
+        30 nats below the best are dropped on the way (every further term is smaller).
+        The jump terms are what let the truth win after a false belief: its path back
+        contradicts the checkpoints before the tip was moved, the false belief's contradicts
+        those after.
+        """
+        pts = np.atleast_2d(points)
+        n = len(pts)
+        eps = self.uniform_fraction
+        log_keep = np.log1p(-eps) if eps > 0 else 0.0
+        _, v_f = self._redraw_proposal()
+        log_u = -np.log(v_f)
+        floor = self.model.log_floor
+        total = np.full(n, -np.inf)
+        cum = np.zeros(n)
+        alive = np.arange(n)
+        for j in range(len(self._hist_z) - 1, -1, -1):
+            if len(alive) == 0:
+                break
+            # A jump between checkpoint j - 1 and j, then nothing after it: steps since j.
+            s_j = self._hist_steps[j]
+            s_prev = self._hist_steps[j - 1] if j > 0 else 0
+            back = pts[alive] - (self._cum - self._hist_cum[j])
+            cum[alive] += np.maximum(self.model.loglik(back, self._hist_z[j]), floor)
+            if eps > 0:
+                log_jump = (np.log(-np.expm1((s_j - s_prev) * log_keep))
+                            + (self.n_steps - s_j) * log_keep)
+                ev = self._hist_evidence[j - 1] if j > 0 else 0.0
+                total[alive] = np.logaddexp(total[alive], log_jump + ev + log_u + cum[alive])
+            best = np.max(np.maximum(total[alive], cum[alive] + log_u))
+            alive = alive[cum[alive] + log_u > best - 30.0]
+        # No jump since the path's start: the initial belief there.
+        if len(alive):
+            start = pts[alive] - self._cum
+            log_p0 = self._log_prior0(start) if not self._history_truncated else log_u
+            total[alive] = np.logaddexp(total[alive],
+                                        self.n_steps * log_keep + cum[alive] + log_p0)
+        return total
+
+    def _log_prior0(self, points: np.ndarray) -> np.ndarray:
+        """Log density of the initial belief at ``points`` (uniform over its box)."""
+        box = self._init_box
+        _, v_f = self._redraw_proposal()
+        if box is None:
+            return np.where(self.scene.feasible(points), -np.log(v_f), -np.inf)
+        inside = np.all((points >= box.lo) & (points <= box.hi), axis=1)
+        vol = max(float(np.prod(box.hi - box.lo)), 1e-12)
+        return np.where(inside & self.scene.feasible(points), -np.log(vol), -np.inf)
+
+    def _regenerate(self, z: np.ndarray) -> None:
+        """Draw a new particle set from the posterior as the history gives it.
+
+        Called when the observation surprised the belief (its predictive likelihood
+        ``sum w p(z | x)`` fell below ``regenerate_threshold``, or nobody explained it):
+        first contact after the air, an edge or a corner found, a false belief found out.
+        Those are the moments a handful of particles would survive and their descendants
+        become the belief. Instead, ``regenerate_factor * N`` candidates are drawn from
+        where the touch says the hand can be (:func:`feature_pool`), weighted by the
+        observation and by :meth:`posterior_logdensity` over the proposal's density, and N
+        particles are resampled from them and moved. The old particles are not used: the
+        history holds what they knew (to ``history`` checkpoints back).
+        """
+        m = self.regenerate_factor * self.n
+        pool = feature_pool(self.scene, self.pool_cell)
+        cand, log_q = pool.sample(z, m, self.rng)
+        ll = self.model.loglik(cand, z)
+        keep = ll > self.log_degeneracy
+        if not np.any(keep):
+            keep = np.isfinite(ll)
+        cand, lw = cand[keep], ll[keep] - log_q[keep]
+        if len(cand) == 0:  # nothing at all explains it: uniform, weighted by it
             self._x = sample_uniform_feasible(self.scene, self.scene.workspace, self.n, self.rng)
             ll = self.model.loglik(self._x, z)
-            logw = np.where(np.isfinite(ll), ll, -np.inf)
-            if not np.any(np.isfinite(logw)):
-                logw = np.zeros(self.n)
-        self._set_logw(logw)
-        self.ess_observed = self.ess
-        if self.ess_observed < self.resample_threshold * self.n:
-            self._resample_move(z)
+            self._set_logw(np.where(np.isfinite(ll), ll, 0.0))
+            self.ess_observed = self.ess
+            return
+        hist = lw + self.posterior_logdensity(cand)
+        ok = np.isfinite(hist)
+        if np.any(ok):
+            cand, lw = cand[ok], hist[ok]
+        # else the model rules out every candidate (no uniform component and an initial
+        # belief nothing now explains): the belief was wrong, start from the uniform one.
+        w = np.exp(lw - _logsumexp(lw))
+        self._x = cand
+        self._w = w / w.sum()
+        self._logw = np.log(np.maximum(self._w, 1e-300))
+        # The candidates' ESS, on the scale of the N particles kept.
+        self.ess_observed = float(min(1.0 / np.dot(self._w, self._w), self.n))
+        self.regenerated = True
+        self.n_regenerate += 1
+        self._resample_move(z)
 
     def _redraw_proposal(self) -> tuple[Box | None, float]:
         """The pool's second box: the solids' bounding box grown by twice the contact
@@ -420,13 +637,14 @@ class ParticleFilter:
         factors, lab = self._jitter_factors()
         idx = self._resample(self.weights, self.rng, self.n)
         x = self._x[idx]
+        lab = lab[idx] if len(factors) > 1 else lab[:self.n]
         if len(factors) == 1:
             b = factors[0]
 
             def jitter() -> np.ndarray:
                 return self._kernel_sample(self.n, 3, self.rng) @ b.T
         else:
-            bl = factors[lab[idx]]
+            bl = factors[lab]
 
             def jitter() -> np.ndarray:
                 return np.einsum("nij,nj->ni", bl, self._kernel_sample(self.n, 3, self.rng))
@@ -435,11 +653,22 @@ class ParticleFilter:
             self.acceptance = 1.0
         else:
             ll = self.model.loglik(x, z)
+            hist = bool(self._hist_z) and self.move_history > 0
+            hl = self.history_loglik(x, self.move_history) if hist else None
             accepted = 0
             for _ in range(self.n_moves):
                 prop = x + jitter()
                 llp = self.model.loglik(prop, z)
                 acc = np.log(self.rng.random(self.n)) < llp - ll
+                if hist and acc.any():
+                    # Delayed acceptance (Christen & Fox 2005): the history, the costly
+                    # factor of the target, is scored only for proposals the current
+                    # likelihood accepted; the chain's target is their product.
+                    i = np.flatnonzero(acc)
+                    hlp = self.history_loglik(prop[i], self.move_history)
+                    ok = np.log(self.rng.random(len(i))) < hlp - hl[i]
+                    acc[i[~ok]] = False
+                    hl[i[ok]] = hlp[ok]
                 x[acc] = prop[acc]
                 ll[acc] = llp[acc]
                 accepted += int(acc.sum())

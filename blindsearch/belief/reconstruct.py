@@ -29,7 +29,7 @@ import pandas as pd
 
 from blindsearch.belief.gmm import DEFAULT_KERNEL
 from blindsearch.belief.models import HUMAN_MOTION, MotionModel
-from blindsearch.belief.tracker import BeliefTracker
+from blindsearch.belief.tracker import FILTERS, BeliefTracker
 from blindsearch.errors import BadInput
 from blindsearch.scene import Box, Scene, StartRegion
 
@@ -86,6 +86,9 @@ class ReconstructionParams:
     uniform_fraction: float = 0.01
     resample_threshold: float = 0.5
     resampler: str = "systematic"
+    filter: str = "particles"
+    """``"particles"`` (default) or ``"grid"``: the exact grid filter (hours for a dataset)."""
+    grid_cell: float = 0.005
 
     def as_dict(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
@@ -110,6 +113,9 @@ class ReconstructionParams:
             if not ok:
                 raise BadInput(f"must be {'a string' if kind is str else 'a number'}, got "
                                f"{v!r:.40}", source, f"field 'params.{name}'")
+        if data.get("filter", "particles") not in FILTERS:
+            raise BadInput(f"unknown filter {data['filter']!r} (known: {', '.join(FILTERS)})",
+                           source, "field 'params.filter'")
         return cls(**data)
 
 
@@ -183,7 +189,7 @@ def reconstruct_episode(frames: pd.DataFrame, scene: Scene, rng: np.random.Gener
         bandwidth=p.bandwidth, covariance_floor=p.covariance_floor, gmm={"kernel": p.kernel},
         likelihood_floor=p.likelihood_floor, jitter_cap=p.jitter_cap, n_moves=p.n_moves,
         uniform_fraction=p.uniform_fraction, resample_threshold=p.resample_threshold,
-        resampler=p.resampler)
+        resampler=p.resampler, filter=p.filter, cell=p.grid_cell)
     out = np.empty((n, 10))
     flags = np.zeros((n, 2), dtype=bool)
     nmodes = np.zeros(n, dtype=np.int64)

@@ -9,7 +9,9 @@ whose contacts are known, which is what checking a belief reconstruction needs.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -25,10 +27,11 @@ def _segment(a: np.ndarray, b: np.ndarray, step: float) -> np.ndarray:
 
 def scripted_path(scene: Scene, start: np.ndarray, rng: np.random.Generator, *,
                   step: float = 0.002, clearance: float = 0.004, inset: float = 0.002,
-                  pause_steps: int = 10) -> np.ndarray:
+                  pause_steps: int = 10, until_corner: bool = False) -> np.ndarray:
     """(n, 3) positions: down, to an edge, along it to a corner, along the next edge, to
     the goal. ``step`` is the distance per frame (m), ``clearance`` the hand's height above
-    the top surface (in contact), ``inset`` how far inside the rim an edge is followed."""
+    the top surface (in contact), ``inset`` how far inside the rim an edge is followed;
+    ``until_corner``: stop at the end of the pause in the corner."""
     t = scene.table
     z = scene.table_top + clearance
     sx = float(rng.choice([-1.0, 1.0]))
@@ -51,6 +54,8 @@ def scripted_path(scene: Scene, start: np.ndarray, rng: np.random.Generator, *,
     corner = np.array([ex, ey, z])
     pts.append(_segment(edge, corner, step))
     pts.append(np.repeat(corner[None], pause_steps, axis=0))
+    if until_corner:
+        return np.concatenate(pts)
     along = corner.copy()
     if edge[0] == ex:  # came along the x-edge (varying y): now follow the y-edge
         along[0] = corner[0] - sx * rng.uniform(0.05, 0.2)
@@ -101,3 +106,73 @@ def scripted_dataset(path: str | Path, n_episodes: int, seed: int = 0, *,
     return write_dataset(path, eps, fps=fps, scene=scene,
                          extra_info={"generator": "blindsearch.belief.scripted",
                                      "seed": seed})
+
+
+def polyline(start: Any, *targets: Any, step: float = 0.01) -> np.ndarray:
+    """(n, 3) points from ``start`` through ``targets`` at most ``step`` apart."""
+    pts = [np.asarray(start, dtype=float)[None]]
+    for t in targets:
+        pts.append(_segment(pts[-1][-1], np.asarray(t, dtype=float), step))
+    return np.concatenate(pts)
+
+
+@dataclass(frozen=True)
+class ScriptedSearch:
+    """A scripted search with a known truth: what checking a filter against the exact one
+    needs.
+
+    Attributes
+    ----------
+    name : str
+    truth : (n, 3) array
+        The true hand positions.
+    displacements : (n - 1, 3) array
+        What the filter is told the hand did between frames (the truth's differences,
+        except across a teleport, which the filter is not told about).
+    concentrated : bool
+        Whether the exact posterior ends concentrated (compare heaviest modes) or broad
+        (compare mean and spread).
+    """
+
+    name: str
+    truth: np.ndarray
+    displacements: np.ndarray
+    concentrated: bool
+
+
+def scripted_searches(scene: Scene, step: float = 0.01, pause: int = 10
+                      ) -> list[ScriptedSearch]:
+    """Five scripted searches on ``scene`` (built for the default one), ``step`` metres a
+    frame, each from a belief uniform over the workspace: into a corner (down, -x to the
+    edge, -y along it), to an edge's end (down, +y to the edge, +x along it), a false belief
+    (the first search, then the hand is moved unseen into the air over the table's
+    middle and searches the +x+y corner), and two that end broad: a slide over the middle
+    of the surface, and a move through the air. The concentrated ones pause ``pause``
+    frames at the end."""
+    t = scene.table
+    z = scene.table_top + 0.004
+    ex, ey = t.half[0] - 0.002, t.half[1] - 0.002
+
+    def hold(p: np.ndarray) -> np.ndarray:
+        return np.vstack([p, np.repeat(p[-1:], pause, axis=0)])
+
+    corner = hold(polyline([-0.05, -0.05, 0.20], [-0.05, -0.05, z], [-ex, -0.05, z],
+                           [-ex, -ey, z], step=step))
+    edge_end = hold(polyline([0.10, 0.15, 0.20], [0.10, 0.15, z], [0.10, ey, z],
+                             [ex, ey, z], step=step))
+    after = hold(polyline([0.02, 0.10, 0.15], [0.02, 0.10, z], [ex, 0.10, z], [ex, ey, z],
+                          step=step))
+    teleport = np.vstack([corner, after])
+    d_tel = np.diff(teleport, axis=0)
+    d_tel[len(corner) - 1] = 0.0  # the move the filter is not told about
+    surface = polyline([0.0, 0.0, 0.20], [0.0, 0.0, z], [0.10, 0.0, z], step=step)
+    air = polyline([0.0, 0.0, 0.25], [0.0, 0.0, 0.12], [0.1, 0.05, 0.12], step=step)
+    out = []
+    for name, path, conc, d in (("corner", corner, True, None),
+                                ("edge end", edge_end, True, None),
+                                ("after a teleport", teleport, True, d_tel),
+                                ("mid-surface", surface, False, None),
+                                ("air", air, False, None)):
+        out.append(ScriptedSearch(name, path, np.diff(path, axis=0) if d is None else d,
+                                  conc))
+    return out

@@ -67,7 +67,12 @@ class BeliefSummary:
 
 
 _FILTER_KEYS = ("likelihood_floor", "resample_threshold", "resampler", "kernel", "jitter_cap",
-                "n_moves", "uniform_fraction", "model", "degeneracy_threshold", "redraw_pool")
+                "n_moves", "uniform_fraction", "model", "degeneracy_threshold", "redraw_pool",
+                "history", "history_spacing", "move_history", "regenerate_threshold",
+                "regenerate_factor", "pool_cell")
+#: The settings the grid filter takes; the others are the particle filter's own.
+_GRID_KEYS = ("likelihood_floor", "uniform_fraction", "model")
+FILTERS = ("particles", "grid")
 
 
 class BeliefTracker:
@@ -97,10 +102,19 @@ class BeliefTracker:
         Further :func:`fit_belief_mixture` settings, e.g. ``{"kernel": "gaussian"}`` for
         the Gaussian-kernel summary (the default, ``"flat"``, is the one that agrees with
         scikit-learn's MeanShift + GaussianMixture).
+    filter : str
+        ``"particles"`` (default): the :class:`ParticleFilter`; ``"grid"``: the exact
+        :class:`blindsearch.belief.grid.GridFilter` (``n_particles`` is then unused; an
+        initial belief given as points becomes their bounding box; the summary is fitted to
+        4000 representative cells). The grid is exact and ~20x slower a step (~0.1 s):
+        a reference, not the loop's filter.
+    cell : float
+        The grid filter's cell size (m), default 0.005.
     **filter_params
         Passed to :class:`ParticleFilter` (``likelihood_floor``, ``resample_threshold``,
         ``resampler``, ``kernel``, ``jitter_cap``, ``n_moves``, ``uniform_fraction``,
-        ``model``).
+        ``model``, ``history``, ``regenerate_threshold``, ...); the grid filter takes
+        ``likelihood_floor``, ``uniform_fraction`` and ``model`` and ignores the others.
     """
 
     def __init__(self, scene: Scene, n_particles: int = 1000,
@@ -110,10 +124,13 @@ class BeliefTracker:
                  bandwidth: float = DEFAULT_BANDWIDTH,
                  covariance_floor: float = DEFAULT_COVARIANCE_FLOOR,
                  n_em_iter: int | None = None, n_seeds: int = 32, gmm: dict[str, Any] | None = None,
-                 **filter_params: Any):
+                 filter: str = "particles", cell: float = 0.005, **filter_params: Any):
         unknown = set(filter_params) - set(_FILTER_KEYS)
         if unknown:
             raise TypeError(f"unknown BeliefTracker parameters: {sorted(unknown)}")
+        if filter not in FILTERS:
+            raise ValueError(f"unknown filter {filter!r} (known: {', '.join(FILTERS)})")
+        self.filter_kind = filter
         self.scene = scene
         self.motion = motion
         self.dt = float(dt)
@@ -122,7 +139,17 @@ class BeliefTracker:
         self.n_em_iter = None if n_em_iter is None else int(n_em_iter)
         self.n_seeds = int(n_seeds)
         self.gmm = dict(gmm or {})
-        self.filter = ParticleFilter(scene, n_particles, rng, init=init, **filter_params)
+        if filter == "grid":
+            from blindsearch.belief.grid import GridFilter
+
+            if init is not None and not isinstance(init, Box | StartRegion):
+                pts = np.asarray(init, dtype=float)
+                init = Box.from_bounds(pts.min(axis=0) - 0.005, pts.max(axis=0) + 0.005)
+            self.filter: Any = GridFilter(
+                scene, cell, init=init,
+                **{k: v for k, v in filter_params.items() if k in _GRID_KEYS})
+        else:
+            self.filter = ParticleFilter(scene, n_particles, rng, init=init, **filter_params)
         self._summary: BeliefSummary | None = None
         self._summary = self._summarise()
 

@@ -130,6 +130,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "kinematic point probe")
     p.add_argument("--scene", type=Path, default=None, help="scene TOML (default: built in)")
     p.add_argument("--particles", type=int, default=1000, help="filter particles (1000)")
+    p.add_argument("--filter", choices=("particles", "grid"), default="particles",
+                   help="belief filter: the particle filter (default) or the exact grid "
+                        "filter (5 mm cells; slower than real time: a reference)")
     p.add_argument("--time-budget", type=float, default=120.0,
                    help="simulated seconds per run (default 120)")
     p.add_argument("--belief-every", type=int, default=2,
@@ -189,6 +192,8 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     episode = {"n_particles": args.particles, "time_budget": args.time_budget,
                "belief_every": args.belief_every, "init": args.belief_init,
                "record_particles": args.record_particles}
+    if args.filter != "particles":
+        episode["tracker_params"] = {"filter": args.filter}
     table = run_rollouts(str(args.model) if args.model is not None else None,
                          args.controller, args.runs, args.out, scene=scene,
                          start_region=args.start_region, start=args.start, teleport=teleport,

@@ -100,6 +100,10 @@ def replay_episode(frames: pd.DataFrame, scene: Scene, triples: str | Path, epis
         if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
             raise BadInput(f"must be a whole number from {lo} to {hi}, got {v!r}",
                            str(triples) + ".config.json", f"field '{name}'")
+    if p.filter != "particles":
+        raise BadInput(f"the triples were reconstructed with the {p.filter} filter; only "
+                       "particle-filter reconstructions are replayed",
+                       str(triples) + ".config.json", "field 'params.filter'")
     rng = np.random.default_rng(np.random.SeedSequence(int(cfg["seed"]),
                                                        spawn_key=(int(episode),)))
     valid = frames["valid"].to_numpy(bool) if "valid" in frames else np.ones(len(frames), bool)
