@@ -22,8 +22,11 @@ import loop_characterisation as lc
 import numpy as np
 import pytest
 
-PINNED = "85e91b6"
-"""The last commit before the reflex layer (GMRController's guards, the old run_episode)."""
+PINNED = "3e4927d"
+"""The belief's regeneration from the motion history (#16) and the policy model refitted
+with it: a deliberate change of every closed-loop trajectory. Before it, 85e91b6 (the last
+commit before the reflex layer, GMRController's guards and the old run_episode), which the
+reflex layer and the loop's decomposition matched bit for bit."""
 
 REPO = Path(__file__).resolve().parents[1]
 
