@@ -50,7 +50,7 @@ import numpy as np
 from blindsearch.belief.em import component_logpdf, labelled_moments
 from blindsearch.belief.kernels import KERNELS, jitter_matrix
 from blindsearch.belief.models import TouchModel
-from blindsearch.belief.proposal import feature_pool
+from blindsearch.belief.proposal import feature_pool, solids_shell
 from blindsearch.belief.resampling import Resampler, get_resampler
 from blindsearch.scene import Box, Scene, StartRegion
 
@@ -92,6 +92,13 @@ def _feasible_volume(scene: Scene, box: Box, n: int = 48) -> float:
     g = [(np.arange(n) + 0.5) / n * (box.hi[a] - box.lo[a]) + box.lo[a] for a in range(3)]
     pts = np.stack(np.meshgrid(*g, indexing="ij"), axis=-1).reshape(-1, 3)
     return float(np.prod(box.hi - box.lo) * max(np.mean(scene.feasible(pts)), 1.0 / n ** 3))
+
+
+def points_box(points: np.ndarray, margin: float = 0.005) -> Box:
+    """The bounding box of ``points`` (M, 3) grown by ``margin`` (m): how an initial belief
+    given as points becomes a density (the history's prior, the grid filter's start)."""
+    pts = np.asarray(points, dtype=float)
+    return Box.from_bounds(pts.min(axis=0) - margin, pts.max(axis=0) + margin)
 
 
 def initial_particles(scene: Scene, n: int, rng: np.random.Generator,
@@ -273,8 +280,7 @@ class ParticleFilter:
         if init is None or isinstance(init, Box):
             self._init_box = init
         else:  # given points: their bounding box, grown by 5 mm
-            self._init_box = Box.from_bounds(self._x.min(axis=0) - 0.005,
-                                             self._x.max(axis=0) + 0.005)
+            self._init_box = points_box(self._x)
 
     @property
     def particles(self) -> np.ndarray:
@@ -421,16 +427,11 @@ class ParticleFilter:
             self._regenerate(z)
         else:
             if degenerate:
-                # Nobody explains the observation: the belief is wrong. Start again from a
-                # uniform belief weighted by this observation.
-                self._x = sample_uniform_feasible(self.scene, self.scene.workspace, self.n,
-                                                  self.rng)
-                ll = self.model.loglik(self._x, z)
-                logw = np.where(np.isfinite(ll), ll, -np.inf)
-                if not np.any(np.isfinite(logw)):
-                    logw = np.zeros(self.n)
-            self._set_logw(logw)
-            self.ess_observed = self.ess
+                # Nobody explains the observation: the belief is wrong.
+                self._restart_uniform(z)
+            else:
+                self._set_logw(logw)
+                self.ess_observed = self.ess
             if self.ess_observed < self.resample_threshold * self.n:
                 self._resample_move(z)
         self.log_evidence += max(log_pred, self.model.log_floor)
@@ -555,11 +556,8 @@ class ParticleFilter:
         if not np.any(keep):
             keep = np.isfinite(ll)
         cand, lw = cand[keep], ll[keep] - log_q[keep]
-        if len(cand) == 0:  # nothing at all explains it: uniform, weighted by it
-            self._x = sample_uniform_feasible(self.scene, self.scene.workspace, self.n, self.rng)
-            ll = self.model.loglik(self._x, z)
-            self._set_logw(np.where(np.isfinite(ll), ll, 0.0))
-            self.ess_observed = self.ess
+        if len(cand) == 0:  # nothing at all explains it
+            self._restart_uniform(z)
             return
         hist = lw + self.posterior_logdensity(cand)
         ok = np.isfinite(hist)
@@ -577,19 +575,22 @@ class ParticleFilter:
         self.n_regenerate += 1
         self._resample_move(z)
 
+    def _restart_uniform(self, z: np.ndarray) -> None:
+        """Start again from a uniform belief over the feasible workspace weighted by the
+        observation ``z`` (equal weights if every new particle is impossible)."""
+        self._x = sample_uniform_feasible(self.scene, self.scene.workspace, self.n, self.rng)
+        ll = self.model.loglik(self._x, z)
+        self._set_logw(ll if np.any(np.isfinite(ll)) else np.zeros(self.n))
+        self.ess_observed = self.ess
+
     def _redraw_proposal(self) -> tuple[Box | None, float]:
         """The pool's second box: the solids' bounding box grown by twice the contact
         distance (clipped to the workspace), where every contact sensation comes from
         (None when it misses the workspace); and the feasible volume of the workspace
         (m^3, midpoint grid), the support of the uniform component."""
         if self._shell is None:
-            sc = self.scene
-            ws = sc.workspace
-            lo = np.min([b.lo for b in sc.boxes], axis=0) - 2.0 * sc.contact_distance
-            hi = np.max([b.hi for b in sc.boxes], axis=0) + 2.0 * sc.contact_distance
-            lo, hi = np.maximum(lo, ws.lo), np.minimum(hi, ws.hi)
-            shell = Box.from_bounds(lo, hi) if np.all(hi > lo) else None
-            self._shell = (shell, _feasible_volume(sc, ws))
+            self._shell = (solids_shell(self.scene),
+                           _feasible_volume(self.scene, self.scene.workspace))
         return self._shell
 
     def _importance_redraw(self, idx: np.ndarray, ll: np.ndarray, z: np.ndarray) -> float:

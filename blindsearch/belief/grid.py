@@ -123,6 +123,7 @@ class GridFilter:
         else:
             raise TypeError("GridFilter init must be None, a Box or a StartRegion")
         self._p = p.astype(float)
+        self._support: tuple[np.ndarray, np.ndarray] | None = None
         self.offset = np.zeros(3)
         self._var = np.zeros(3)
         self.n_steps = 0
@@ -135,29 +136,19 @@ class GridFilter:
         """The belief, one probability per cell (``shape``), summing to 1. A view."""
         return self._p
 
-    def support(self, mass: float = 1.0 - 1e-4, max_points: int | None = None
-                ) -> tuple[np.ndarray, np.ndarray]:
-        """The heaviest cells holding ``mass`` of the belief (at most ``max_points``):
-        their positions (M, 3) (centres plus ``offset``) and normalised weights (M,).
-        ``mass=1`` without ``max_points``: every cell with mass, unsorted (what the
-        moments use); otherwise the cells are sorted, ~0.5 s for 3 M of them (a summary
-        takes :meth:`representative`)."""
+    def support(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every cell with mass: positions (M, 3) (centres plus ``offset``) and weights
+        (M,), unsorted (what the moments use; a belief summary takes
+        :meth:`representative`)."""
         flat = self._p.reshape(-1)
-        if mass >= 1.0 and max_points is None:
-            idx = np.flatnonzero(flat > 0)
-        else:
-            nz = np.flatnonzero(flat > 0)
-            order = nz[np.argsort(flat[nz])[::-1]]
-            cum = np.cumsum(flat[order])
-            k = int(np.searchsorted(cum, mass * cum[-1])) + 1
-            idx = order[:k if max_points is None else min(k, int(max_points))]
+        idx = np.flatnonzero(flat > 0)
         w = flat[idx] / flat[idx].sum()
         ii = np.unravel_index(idx, self.shape)
         pts = np.stack([self.axes[a][ii[a]] for a in range(3)], axis=1) + self.offset
         return pts, w
 
     # What BeliefTracker reads from a filter: the belief as weighted points, and flags.
-    #: The heaviest cells a belief summary is fitted to.
+    #: How many representative cells a belief summary is fitted to.
     summary_points = 4000
 
     @property
@@ -179,10 +170,9 @@ class GridFilter:
         """Nothing to localise: the grid has no jitter (BeliefTracker calls it)."""
 
     def _summary_support(self) -> tuple[np.ndarray, np.ndarray]:
-        key = (self.n_steps, id(self._p))
-        if getattr(self, "_support_key", None) != key:
+        # Computed once per belief: BeliefTracker reads particles and weights in turn.
+        if self._support is None:
             self._support = self.representative(self.summary_points)
-            self._support_key = key
         return self._support
 
     def representative(self, m: int = 4000) -> tuple[np.ndarray, np.ndarray]:
@@ -209,13 +199,13 @@ class GridFilter:
 
     def covariance(self) -> np.ndarray:
         """Posterior covariance (m^2)."""
-        pts, w = self.support(mass=1.0)
+        pts, w = self.support()
         d = pts - w @ pts
         return (d * w[:, None]).T @ d
 
     def mass_within(self, point: Any, radius: float) -> float:
         """The belief's mass within ``radius`` (m) of ``point``."""
-        pts, w = self.support(mass=1.0)
+        pts, w = self.support()
         return float(w[np.linalg.norm(pts - np.asarray(point, float), axis=1) < radius].sum())
 
     def mode(self) -> np.ndarray:
@@ -248,6 +238,7 @@ class GridFilter:
             self._p = (1.0 - eps) * self._p / total + eps * self._uniform
         else:
             self._p = self._uniform.copy()
+        self._support = None
 
     def likelihood(self, sensation: Any) -> np.ndarray:
         """(shape) likelihood of ``sensation`` (4,) at every cell centre (0 infeasible)."""
@@ -275,6 +266,7 @@ class GridFilter:
             p = self._uniform * lik
             total = p.sum()
         self._p = p / total
+        self._support = None
 
     def step(self, displacement: Any, noise_std: float, sensation: Any) -> None:
         """``predict`` then ``update``."""

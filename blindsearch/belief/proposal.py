@@ -20,9 +20,20 @@ import functools
 
 import numpy as np
 
-from blindsearch.scene import Scene
+from blindsearch.scene import Box, Scene
 
 AIR = 3
+
+
+def solids_shell(scene: Scene) -> Box | None:
+    """The solids' bounding box grown by twice the contact distance and clipped to the
+    workspace: where every contact sensation comes from (None when it misses the
+    workspace)."""
+    ws = scene.workspace
+    margin = 2.0 * scene.contact_distance
+    lo = np.maximum(np.min([b.lo for b in scene.boxes], axis=0) - margin, ws.lo)
+    hi = np.minimum(np.max([b.hi for b in scene.boxes], axis=0) + margin, ws.hi)
+    return Box.from_bounds(lo, hi) if np.all(hi > lo) else None
 
 
 class FeaturePool:
@@ -40,12 +51,13 @@ class FeaturePool:
         if not cell > 0:
             raise ValueError("cell must be positive")
         ws = scene.workspace
-        margin = 2.0 * scene.contact_distance
-        lo = np.maximum(np.min([b.lo for b in scene.boxes], axis=0) - margin, ws.lo)
-        hi = np.minimum(np.max([b.hi for b in scene.boxes], axis=0) + margin, ws.hi)
+        shell = solids_shell(scene)
         self.ws_lo, self.ws_hi = ws.lo.copy(), ws.hi.copy()
         self.ws_volume = float(np.prod(ws.hi - ws.lo))
         self.cell = float(cell)
+        # No solid reaches the workspace: one cell, which the labelling below rules out
+        # (or marks air), so every draw is uniform over the workspace.
+        lo, hi = (shell.lo, shell.hi) if shell is not None else (ws.lo, ws.lo + cell)
         self.lo = lo
         self.shape = tuple(int(s) for s in np.maximum(np.ceil((hi - lo) / cell), 1))
         axes = [lo[a] + (np.arange(self.shape[a]) + 0.5) * cell for a in range(3)]

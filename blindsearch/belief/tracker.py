@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from blindsearch.belief.entropy import entropy_bounds
-from blindsearch.belief.filter import ParticleFilter
+from blindsearch.belief.filter import ParticleFilter, points_box
 from blindsearch.belief.gmm import (
     DEFAULT_BANDWIDTH,
     DEFAULT_COVARIANCE_FLOOR,
@@ -143,8 +143,7 @@ class BeliefTracker:
             from blindsearch.belief.grid import GridFilter
 
             if init is not None and not isinstance(init, Box | StartRegion):
-                pts = np.asarray(init, dtype=float)
-                init = Box.from_bounds(pts.min(axis=0) - 0.005, pts.max(axis=0) + 0.005)
+                init = points_box(init)
             self.filter: Any = GridFilter(
                 scene, cell, init=init,
                 **{k: v for k, v in filter_params.items() if k in _GRID_KEYS})
