@@ -144,9 +144,9 @@ def test_a_false_belief_recovers_through_the_uniform_component_as_the_exact_filt
     deviation from the grid's mean is 4.3 +- 1.5 mm (at most 8.1, in the steps after the
     touch), 0.2 +- 0.06 mm at the end, the mass within 1 cm of the truth at the end 0.59
     +- 0.007 (the grid's 0.63 on its 2.5 mm cells): the bounds are mean + 5 sd or looser.
-    (On the default scene the paper's version re-converges on the truth in only about a
-    third of the seeds, test_belief_localisation.py: there the table's mirror images
-    explain every touch since the move as well as the truth does.)"""
+    Regeneration is off here (the mechanism under it). On the default scene the paper's
+    version on the surface ends split between the truth and its mirror image under the
+    table, as the exact posterior does (test_belief_localisation.py)."""
     moves = MOVES + [np.zeros(3)] * 8
     wrong = (np.array([0.265, 0.29, 0.045]), np.array([0.275, 0.30, 0.055]))
     scene, z, truth, posts, grid_mass = _grid_filter(moves, wrong)
