@@ -40,6 +40,7 @@ STAGE_COMMAND_MODULES = (
     "blindsearch.belief.commands",
     "blindsearch.models.commands",
     "blindsearch.control.commands",
+    "blindsearch.evaluate.commands",
     "blindsearch.viz.commands",
     "blindsearch.demo",
 )

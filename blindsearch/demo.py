@@ -3,17 +3,22 @@
 1. **synth**: simulated blind demonstrators on the default scene -> a dataset;
 2. **belief**: reconstruct each demonstrator's belief -> training triples;
 3. **fit**: the segmented, BIC-selected 7-D policy GMM;
-4. **rollout**: a few closed-loop runs per controller (gmr, gmr-plain, greedy, hybrid,
-   infogain; and the authors' ``model_full`` with ``--reference-model DIR``), one start
-   region after another, on the simulated WAM (or ``--arm point``);
-5. **recordings**: a Rerun recording (``.rrd``) of every view, with its headless PNG render,
-   under ``OUT/viz/`` (:func:`blindsearch.viz.record_demo`): ``dataset.rrd`` (demonstration
-   0 with its reconstructed belief: particles re-run, belief GMM, U), ``model.rrd`` (the
-   policy GMM and its conditional modes) and ``rollout_<controller>.rrd`` (run 0 of each
-   controller: the arm, true tip vs belief, particles, active modes). Open one with
-   ``rerun OUT/viz/model.rrd``. ``--no-recordings`` skips this stage;
-6. a short table (success rate, median path length and time of the successful runs, wall
-   time per controller) and where everything was written.
+4. **evaluate**: :func:`blindsearch.evaluate.evaluate` on the fitted model at a reduced
+   size: every controller (gmr, gmr-plain, greedy, hybrid, infogain, coastal; and the
+   authors' ``model_full`` as ``gmr-reference`` with ``--reference-model DIR``) from the
+   same starts uniform over the table (the paper's setting, paired), on the simulated WAM
+   (or ``--arm point``), into ``OUT/evaluation/`` (``report.md``, ``report.json``, the
+   figures); the command's output opens with its headline table and the paired verdicts,
+   which say "underpowered" where the runs are too few to tell two controllers apart;
+5. **recordings**: one rollout per controller from the evaluation's first start
+   (``OUT/rollouts/<controller>/``, full trajectories) and a Rerun recording (``.rrd``) of
+   every view, with its headless PNG render, under ``OUT/viz/``
+   (:func:`blindsearch.viz.record_demo`): ``dataset.rrd`` (demonstration 0 with its
+   reconstructed belief: particles re-run, belief GMM, U), ``model.rrd`` (the policy GMM
+   and its conditional modes), ``rollout_<controller>.rrd`` (the arm, true tip vs belief,
+   particles, active modes) and ``evaluation.rrd`` (every evaluation run's path). Open one
+   with ``rerun OUT/viz/model.rrd``. ``--no-recordings`` skips this stage;
+6. where everything was written.
 
 Everything goes under ``--out`` (default ``blindsearch-demo``), built under a temporary
 sibling and moved into place at the end, with ``config.json`` (the resolved settings, the
@@ -22,10 +27,10 @@ temporary directory too, so they appear (or not) with the rest.
 
 Choices where the issues are silent: each rollout recording draws the modes of the model
 that rollout ran (``model`` for gmr / gmr-plain / hybrid, the authors' model for the
-reference run, none for greedy and infogain, which use no policy), not the demo's model for
-all; the rollouts keep ``record_particles`` particles every 10th belief step (the loop's
-default stride) so that their recordings show the cloud; the animated run is run 0 (the
-first start region), every run's path is drawn.
+reference run, none for the others); the rollouts keep ``record_particles`` particles every
+10th belief step (the loop's default stride) so that their recordings show the cloud; the
+demo's evaluation runs no ablations and no teleports (``blindsearch evaluate`` does, at the
+paper's sizes), with every controller given every safety reflex (a fair comparison).
 ``--quick`` shrinks every stage (fewer demonstrations, particles, components, runs) for a
 smoke test. Every random choice is seeded from ``--seed``.
 """
@@ -47,28 +52,28 @@ class DemoSettings:
     """Sizes of every stage (the defaults are the full demo; :meth:`quick` the smoke test).
 
     ``subjects x trials`` demonstrations (regions rotating), ``particles`` for both the
-    reconstruction and the robot's filter, policy K up to ``k_max`` per segment,
-    ``runs_per_region`` runs per start region per controller, ``time_budget`` simulated
-    seconds per run; ``record_particles`` particles kept per recorded belief step of a
-    rollout (for its recording; 0 = none).
+    reconstruction and the robot's filter, policy K up to ``k_max`` per segment, ``runs``
+    paired evaluation runs per controller from starts uniform over the table,
+    ``time_budget`` simulated seconds per run; ``record_particles`` particles kept per
+    recorded belief step of a rollout (for its recording; 0 = none).
     """
 
     subjects: int = 8
     trials: int = 8
     particles: int = 500
     k_max: int = 20
-    runs_per_region: int = 1
+    runs: int = 8
     time_budget: float = 90.0
     belief_every: int = 2
     record_particles: int = 300
 
     @classmethod
     def quick(cls) -> DemoSettings:
-        return cls(subjects=3, trials=4, particles=150, k_max=6, runs_per_region=1,
+        return cls(subjects=3, trials=4, particles=150, k_max=6, runs=2,
                    time_budget=20.0, belief_every=4, record_particles=150)
 
 
-DEMO_CONTROLLERS = ("gmr", "gmr-plain", "greedy", "hybrid", "infogain")
+DEMO_CONTROLLERS = ("gmr", "gmr-plain", "greedy", "hybrid", "infogain", "coastal")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -90,8 +95,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="worker processes (0: all cores; default)")
     p.add_argument("--arm", choices=("wam", "point"), default=None,
                    help="embodiment for the rollouts (default: the WAM when available)")
-    p.add_argument("--runs-per-region", type=int, default=None,
-                   help="rollouts per start region and controller (default 1)")
+    p.add_argument("--runs", type=int, default=None,
+                   help="paired evaluation runs per controller, from starts uniform over "
+                        "the table (default 8; --quick 2)")
     p.add_argument("--no-recordings", dest="recordings", action="store_false",
                    help="do not write the Rerun recordings (OUT/viz/*.rrd and their PNGs)")
     p.set_defaults(func=cmd_demo)
@@ -109,32 +115,31 @@ def _synthesise(scene: Any, settings: DemoSettings, seed: int, workers: int | No
 
 def run_demo(out: str | Path, *, reference_model: str | Path | None = None, seed: int = 0,
              quick: bool = False, workers: int | None = 0, arm: str | None = None,
-             runs_per_region: int | None = None, settings: DemoSettings | None = None,
-             recordings: bool = True, log: Any = None) -> Any:
-    """Run the demo pipeline into ``out``; returns the summary table (a DataFrame).
+             runs: int | None = None, settings: DemoSettings | None = None,
+             recordings: bool = True, log: Any = None) -> dict[str, Any]:
+    """Run the demo pipeline into ``out``; returns the evaluation's report (a dict, as
+    ``OUT/evaluation/report.json``) with ``report["demo"]``: ``recordings`` (relative to
+    ``out``) and ``stage_seconds``.
 
     ``settings`` overrides the stage sizes (default :class:`DemoSettings`, or
-    :meth:`DemoSettings.quick` with ``quick``); ``recordings`` writes the Rerun recordings
-    under ``out/viz`` (the table's attribute ``table.attrs["recordings"]`` lists them,
-    relative to ``out``); ``log`` is a callable for progress lines (default: print to
-    stderr).
+    :meth:`DemoSettings.quick` with ``quick``); ``runs`` the evaluation's runs per
+    controller; ``recordings`` writes the rollouts and the Rerun recordings under
+    ``out/viz``; ``log`` is a callable for progress lines (default: print to stderr).
     """
-    import pandas as pd
-
     from blindsearch.belief.reconstruct import reconstruct_dataset
     from blindsearch.control.arm import default_arm
-    from blindsearch.control.rollout import aggregate, run_rollouts
-    from blindsearch.models import fit_policy, import_chambrier, save
+    from blindsearch.evaluate import EvaluationConfig, evaluate
+    from blindsearch.models import fit_policy, save
     from blindsearch.outputs import atomic_directory, write_config
     from blindsearch.scene import Scene
 
     say = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
     if settings is None:
         settings = DemoSettings.quick() if quick else DemoSettings()
-    if runs_per_region is not None:
-        if runs_per_region < 1:
-            raise BadInput("--runs-per-region must be at least 1")
-        settings = replace(settings, runs_per_region=runs_per_region)
+    if runs is not None:
+        if runs < 1:
+            raise BadInput("--runs must be at least 1")
+        settings = replace(settings, runs=runs)
     ref = None
     if reference_model is not None:
         ref = Path(reference_model)
@@ -144,7 +149,6 @@ def run_demo(out: str | Path, *, reference_model: str | Path | None = None, seed
     scene = Scene.default()
     out = Path(out)
     times: dict[str, float] = {}
-    tables = []
     stages = 5 if recordings else 4
     rrds: list[str] = []
     with atomic_directory(out) as tmp:
@@ -162,67 +166,76 @@ def run_demo(out: str | Path, *, reference_model: str | Path | None = None, seed
 
         t0 = time.perf_counter()
         say(f"[3/{stages}] fit: policy GMM, K up to {settings.k_max} per segment")
-        model, report = fit_policy(triples, k_max=settings.k_max, seed=seed, workers=workers,
-                                   scene_name=scene.name,
-                                   source=str(tmp / "triples.parquet"))
+        model, fit_report = fit_policy(triples, k_max=settings.k_max, seed=seed,
+                                       workers=workers, scene_name=scene.name,
+                                       source=str(tmp / "triples.parquet"))
         save(model, tmp / "model")
         times["fit"] = time.perf_counter() - t0
         say(f"      {model.n_components} components")
 
-        runs = settings.runs_per_region * len(scene.start_regions)
-        episode = {"n_particles": settings.particles, "time_budget": settings.time_budget,
-                   "belief_every": settings.belief_every}
-        if recordings and settings.record_particles > 0:
-            episode["record_particles"] = settings.record_particles
-        jobs: list[tuple[str, str, Any]] = [(c, c, tmp / "model") for c in DEMO_CONTROLLERS]
-        rollout_dirs: list[Path] = []
-        if ref is not None:
-            import warnings
-
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                authors = import_chambrier(ref)
-            save(authors, tmp / "reference_model")
-            jobs.append(("gmr (authors' model)", "gmr", tmp / "reference_model"))
-        say(f"[4/{stages}] rollouts: {runs} per controller on the {arm}")
-        for label, name, model_dir in jobs:
-            t0 = time.perf_counter()
-            dirname = "rollouts/" + (name if label == name else "gmr-reference")
-            tab = run_rollouts(str(model_dir) if name in ("gmr", "gmr-plain", "hybrid")
-                               else None, name, runs, tmp / dirname, scene=scene, seed=seed,
-                               workers=workers, arm=arm, episode=episode)
-            rollout_dirs.append(tmp / dirname)
-            wall = time.perf_counter() - t0
-            agg = aggregate(tab)
-            agg["controller"] = label
-            agg["wall_s"] = wall
-            tables.append(agg)
-            say(f"      {label}: {int(tab['reached'].sum())}/{len(tab)} reached "
-                f"({wall:.0f} s)")
-        times["rollouts"] = sum(float(t["wall_s"].iloc[0]) for t in tables)
+        t0 = time.perf_counter()
+        config = EvaluationConfig(controllers=DEMO_CONTROLLERS, runs=settings.runs,
+                                  region_runs=0, ablation_runs=0, teleport_runs=0,
+                                  random_places=0, reference=ref is not None, arm=arm,
+                                  seed=seed, time_budget=settings.time_budget,
+                                  n_particles=settings.particles,
+                                  belief_every=settings.belief_every)
+        n_conf = len(DEMO_CONTROLLERS) + (ref is not None)
+        say(f"[4/{stages}] evaluate: {n_conf} controllers x {settings.runs} paired starts "
+            f"uniform over the table, on the {arm}")
+        report = evaluate(tmp / "model", tmp / "evaluation", config, reference_model=ref,
+                          workers=workers, show_progress=False,
+                          command=f"blindsearch demo --seed {seed}",
+                          model_name=f"{out}/model", demonstrations=ds)
+        times["evaluate"] = time.perf_counter() - t0
         if recordings:
             t0 = time.perf_counter()
-            say(f"[5/5] recordings: dataset, model and {len(rollout_dirs)} rollouts -> viz/")
+            say("[5/5] recordings: one rollout per controller, dataset, model, rollouts "
+                "and evaluation -> viz/")
+            rollout_dirs = _rollouts(tmp, report, settings, ref, workers, arm, scene, seed)
             rrds = [p.relative_to(tmp).as_posix()
                     for p in _record(tmp, rollout_dirs, settings.record_particles)]
             times["recordings"] = time.perf_counter() - t0
-            for t, d in zip(tables, rollout_dirs, strict=True):
-                # the file record_demo names after the rollout directory
-                t["recording"] = f"viz/rollout_{d.name}.rrd"
-        table = pd.concat(tables, ignore_index=True)
-        table.attrs["recordings"] = rrds
-        from blindsearch.outputs import atomic_path
-
-        with atomic_path(tmp / "summary.csv") as f:
-            table.to_csv(f, index=False)
+        report["demo"] = {"recordings": rrds, "stage_seconds": times}
         write_config(tmp, {"command": "demo", "seed": seed, "quick": quick, "arm": arm,
                            "settings": settings.__dict__, "workers": workers,
                            "reference_model": str(ref) if ref else None,
-                           "controllers": [j[0] for j in jobs], "stage_seconds": times,
-                           "recordings": rrds,
+                           "controllers": list(report["comparison"]),
+                           "stage_seconds": times, "recordings": rrds,
                            "policy_components": model.n_components,
-                           "fit_report": report.to_dict()})
-    return table
+                           "fit_report": fit_report.to_dict()})
+    return report
+
+
+def _rollouts(tmp: Path, report: dict[str, Any], settings: DemoSettings, ref: Path | None,
+              workers: int | None, arm: str, scene: Any, seed: int) -> list[Path]:
+    """One full-trajectory rollout per configuration from the evaluation's first start
+    (what the rollout recordings animate), under ``tmp/rollouts/<name>``."""
+    from blindsearch.control.controllers import NEEDS_MODEL
+    from blindsearch.control.rollout import run_rollouts
+    from blindsearch.models import import_chambrier, save
+
+    episode = {"n_particles": settings.particles, "time_budget": settings.time_budget,
+               "belief_every": settings.belief_every}
+    if settings.record_particles > 0:
+        episode["record_particles"] = settings.record_particles
+    jobs = [(c, c, tmp / "model") for c in DEMO_CONTROLLERS]
+    if ref is not None:
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            save(import_chambrier(ref), tmp / "reference_model")
+        jobs.append(("gmr-reference", "gmr", tmp / "reference_model"))
+    dirs = []
+    for name, controller, model_dir in jobs:
+        reflexes = report["comparison"][name]["reflexes"]
+        run_rollouts(str(model_dir) if controller in NEEDS_MODEL else None, controller, 1,
+                     tmp / "rollouts" / name, scene=scene, start=report["starts"][0],
+                     seed=seed, workers=workers, arm=arm, episode=episode,
+                     controller_params={"reflexes": reflexes})
+        dirs.append(tmp / "rollouts" / name)
+    return dirs
 
 
 def _record(tmp: Path, rollout_dirs: list[Path], max_particles: int) -> list[Path]:
@@ -240,31 +253,47 @@ def _record(tmp: Path, rollout_dirs: list[Path], max_particles: int) -> list[Pat
     paths = record_demo(viz, dataset=tmp / "dataset", triples=tmp / "triples.parquet",
                         model=tmp / "model", episode=0, **dec)
     paths += record_demo(viz, rollout_dirs=rollout_dirs, **dec)
+    from blindsearch.viz.evaluation_view import record_evaluation
+
+    paths.append(record_evaluation(tmp / "evaluation", viz / "evaluation.rrd"))
     return paths
 
 
-def format_table(table: Any) -> str:
-    """The demo's summary table as fixed-width text (with each controller's recording)."""
-    rec = "recording" in table
-    lines = [f"{'controller':<22} {'runs':>4} {'success':>8} {'median path':>12} "
-             f"{'median time':>12} {'wall':>7}" + ("  recording (rerun OUT/FILE)" if rec else "")]
-    for _, r in table.iterrows():
-        path = "-" if r["median_path_m"] != r["median_path_m"] else f"{r['median_path_m']:.2f} m"
-        tm = "-" if r["median_time_s"] != r["median_time_s"] else f"{r['median_time_s']:.1f} s"
-        lines.append(f"{r['controller']:<22} {int(r['runs']):>4} {r['success']:>7.0%} "
-                     f"{path:>12} {tm:>12} {r['wall_s']:>6.0f}s"
-                     + (f"  {r['recording']}" if rec else ""))
+def format_report(report: dict[str, Any]) -> str:
+    """The demo's headline: the evaluation's comparison table, then the paired verdicts of
+    the learned policy against each other controller (each says "underpowered" where the
+    runs are too few to tell them apart), then the findings."""
+    from blindsearch.evaluate import headline_table
+
+    n = report["config"]["runs"]
+    lines = [f"Every controller from the same {n} starts uniform over the table "
+             f"({report['config']['arm']}):", "", headline_table(report), "",
+             "Paired (McNemar on success, Newcombe 95 % interval of the difference):"]
+    for p in report["pairs"]:
+        s = p["success"]
+        lo, hi = s["difference_ci"]
+        lines.append(f"  {p['a']} vs {p['b']}: {s['difference']:+.2f} ({lo:+.2f} to "
+                     f"{hi:+.2f}), p = {s['p_mcnemar']:.2g}: {s['verdict']}")
+    under = sum(p["success"]["verdict"] == "underpowered" for p in report["pairs"])
+    if under:
+        lines.append(f"  {under} of {len(report['pairs'])} comparisons are underpowered at "
+                     f"{n} runs: more runs (--runs, or blindsearch evaluate) to tell them "
+                     "apart.")
+    lines += ["", "Findings:"]
+    for f in report["findings"]:
+        mark = {True: "reproduced", False: "not reproduced", None: "not evaluated"}[
+            f["reproduced"]]
+        lines.append(f"  - {f['claim']}: {mark}")
     return "\n".join(lines)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
-    table = run_demo(args.out, reference_model=args.reference_model, seed=args.seed,
-                     quick=args.quick, workers=args.workers, arm=args.arm,
-                     runs_per_region=args.runs_per_region, recordings=args.recordings)
-    print(format_table(table))
-    print(format_outputs(args.out, table.attrs.get("recordings", []),
-                         time.perf_counter() - t0))
+    report = run_demo(args.out, reference_model=args.reference_model, seed=args.seed,
+                      quick=args.quick, workers=args.workers, arm=args.arm, runs=args.runs,
+                      recordings=args.recordings)
+    print(format_report(report))
+    print(format_outputs(args.out, report["demo"]["recordings"], time.perf_counter() - t0))
     return 0
 
 
@@ -277,8 +306,9 @@ def format_outputs(out: str | Path, recordings: list[str], seconds: float) -> st
              f"  {out}/triples.parquet     reconstructed beliefs (training triples)",
              f"  {out}/model/              the fitted policy (blindsearch view {out}/model "
              f"--rrd MODEL.rrd)",
-             f"  {out}/rollouts/<controller>/  runs: trajectories.png, summary.parquet, run_*/",
-             f"  {out}/summary.csv         the table above"]
+             f"  {out}/evaluation/         the comparison: report.md (readable on its own), "
+             "report.json, figures",
+             f"  {out}/rollouts/<controller>/  one full run each (with recordings)"]
     if recordings:
         lines.append(f"  {out}/viz/                Rerun recordings (each with a PNG render); "
                      "open one with:")

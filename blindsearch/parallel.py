@@ -2,15 +2,15 @@
 
 Each task is a plain function of plain arguments (picklable), seeded on its own, so that
 the same list of tasks runs unchanged in one process, in a local process pool (joblib's
-loky backend) or, later, on a Dask cluster. BLAS is pinned to one thread inside each
-worker: on this kind of machine two BLAS threads make the hot loops slower, and
-parallelism comes from processes instead.
+loky backend) or on a Dask distributed cluster (:func:`iter_tasks` with ``cluster=``).
+BLAS is pinned to one thread inside each worker: on this kind of machine two BLAS threads
+make the hot loops slower, and parallelism comes from processes instead.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 from blindsearch.progress import progress
@@ -80,3 +80,56 @@ def map_tasks(fn: Callable[..., Any], tasks: Sequence[tuple], workers: int | Non
     runner = Parallel(n_jobs=min(workers, len(tasks)), backend="loky", return_as="generator")
     gen = runner(delayed(_pinned)(fn, t, os.getpid()) for t in tasks)
     return list(progress(gen, total=len(tasks), desc=desc, enabled=show_progress))
+
+
+def iter_tasks(fn: Callable[..., Any], tasks: Sequence[tuple], workers: int | None = 1,
+               cluster: str | None = None) -> Iterator[tuple[int, Any]]:
+    """Call ``fn(*task)`` for every task and yield ``(index, result)`` as each finishes
+    (in completion order), so that a caller can store each result at once.
+
+    ``cluster`` (``tcp://host:port``) sends the tasks to that Dask distributed scheduler
+    (``pip install 'blindsearch[cluster]'``) instead of local processes; its workers need
+    blindsearch installed. Each task is pinned to one BLAS thread wherever it runs.
+    """
+    tasks = list(tasks)
+    if cluster is not None:
+        yield from _iter_dask(fn, tasks, cluster)
+        return
+    workers = resolve_workers(workers)
+    if workers == 1 or len(tasks) <= 1:
+        for i, t in enumerate(tasks):
+            yield i, _pinned(fn, t)
+        return
+    from joblib import Parallel, delayed
+
+    runner = Parallel(n_jobs=min(workers, len(tasks)), backend="loky",
+                      return_as="generator_unordered")
+    yield from runner(delayed(_indexed)(fn, i, t, os.getpid()) for i, t in enumerate(tasks))
+
+
+def _indexed(fn: Callable[..., Any], i: int, task: tuple, parent: int | None) -> tuple[int, Any]:
+    return i, _pinned(fn, task, parent)
+
+
+def _iter_dask(fn: Callable[..., Any], tasks: list[tuple], address: str
+               ) -> Iterator[tuple[int, Any]]:
+    from blindsearch.errors import BadInput
+
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise BadInput("--cluster needs Dask distributed: pip install "
+                       "'blindsearch[cluster]'") from None
+    try:
+        client = Client(address, timeout="10s")
+    except (OSError, TimeoutError) as e:
+        raise BadInput(f"cannot reach the Dask scheduler at {address}: {e}",
+                       where="option --cluster") from None
+    try:
+        futures = client.map(_indexed, [fn] * len(tasks), range(len(tasks)), tasks,
+                             [None] * len(tasks), pure=False)
+        for fut in as_completed(futures):
+            yield fut.result()
+            fut.release()
+    finally:
+        client.close()

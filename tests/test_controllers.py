@@ -51,7 +51,8 @@ def test_greedy_points_at_goal_with_speed_law():
 
 
 def test_factory_rejects_bad_names_and_missing_model():
-    assert set(CONTROLLER_NAMES) == {"gmr", "gmr-plain", "greedy", "hybrid", "infogain"}
+    assert set(CONTROLLER_NAMES) == {"gmr", "gmr-plain", "greedy", "hybrid", "infogain",
+                                     "coastal"}
     with pytest.raises(BadInput):
         make_controller("nope", scene=SCENE)
     for name in ("gmr", "gmr-plain", "hybrid"):

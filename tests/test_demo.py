@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -12,9 +13,10 @@ from blindsearch.demo import (
     DEMO_CONTROLLERS,
     DemoSettings,
     format_outputs,
-    format_table,
+    format_report,
     run_demo,
 )
+from blindsearch.scene import Scene
 from blindsearch.viz.recording import read_summary
 
 try:
@@ -27,49 +29,59 @@ REF = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "reference-m
 
 
 def test_demo_pipeline_tiny(tmp_path, rerun_cli, capfd):
-    tiny = DemoSettings(subjects=2, trials=2, particles=60, k_max=3, runs_per_region=1,
+    tiny = DemoSettings(subjects=2, trials=2, particles=60, k_max=3, runs=2,
                         time_budget=1.5, belief_every=4, record_particles=40)
     ref = REF if os.path.isdir(REF) else None
     lines: list[str] = []
     out = tmp_path / "demo"
-    table = run_demo(out, settings=tiny, workers=1, arm="point", reference_model=ref,
-                     seed=3, log=lines.append)
+    report = run_demo(out, settings=tiny, workers=1, arm="point", reference_model=ref,
+                      seed=3, log=lines.append)
     # Not a terminal (pytest captures stderr): no progress bar, and the progress lines went
     # to the given log, so nothing reached stderr at all.
     err = capfd.readouterr().err
     assert "\r" not in err and "it/s" not in err, err[-500:]
-    expected = list(DEMO_CONTROLLERS) + (["gmr (authors' model)"] if ref else [])
-    assert list(table["controller"]) == expected
-    assert (table["runs"] == 4).all()  # one run per start region
+    dirs = list(DEMO_CONTROLLERS) + (["gmr-reference"] if ref else [])
+    # the evaluation: every controller from the same starts uniform over the table
+    assert list(report["comparison"]) == dirs
+    assert all(c["runs"] == 2 for c in report["comparison"].values())
+    above = Scene.default().start_region("above")
+    assert above.contains(np.asarray(report["starts"])).all()
+    assert report["config"]["region_runs"] == report["config"]["teleport_runs"] == 0
     for sub in ("dataset/meta/info.json", "triples.parquet", "model/model.json",
-                "summary.csv", "config.json"):
+                "evaluation/report.json", "evaluation/report.md", "config.json"):
         assert (out / sub).exists(), sub
-    for c in DEMO_CONTROLLERS:
+    assert json.loads((out / "evaluation" / "report.json").read_text())["starts"] == \
+        report["starts"]
+    for c in dirs:  # one full rollout each, from the evaluation's first start
         s = pd.read_parquet(out / "rollouts" / c / "summary.parquet")
-        assert len(s) == 4 and set(s["start_region"]) == {"front", "left", "right", "above"}
-        assert (out / "rollouts" / c / "trajectories.png").exists()
+        assert len(s) == 1
+        np.testing.assert_allclose(s[["start_x", "start_y", "start_z"]].to_numpy()[0],
+                                   report["starts"][0])
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["settings"]["subjects"] == 2 and cfg["seed"] == 3
     assert cfg["policy_components"] >= 1
-    text = format_table(table)
-    assert all(c in text for c in DEMO_CONTROLLERS)
+    text = format_report(report)
+    assert text.startswith("Every controller from the same 2 starts")
+    assert all(f"| {c} |" in text for c in dirs)
+    assert "underpowered" in text  # 2 runs tell nothing apart, and it says so
     assert [line[:5] for line in lines if line.startswith("[")] == \
         ["[1/5]", "[2/5]", "[3/5]", "[4/5]", "[5/5]"]
     # nothing half-written beside the output
     assert [p.name for p in tmp_path.iterdir()] == ["demo"]
 
-    # The recordings: one per view, listed in config.json, the table and the summary.
-    dirs = list(DEMO_CONTROLLERS) + (["gmr-reference"] if ref else [])
-    expected_rrd = ["viz/dataset.rrd", "viz/model.rrd"] + [f"viz/rollout_{d}.rrd" for d in dirs]
-    assert cfg["recordings"] == expected_rrd == table.attrs["recordings"]
-    assert list(table["recording"]) == expected_rrd[2:]
-    assert all(r in text for r in expected_rrd[2:])
+    # The recordings: one per view, listed in config.json and the report.
+    expected_rrd = (["viz/dataset.rrd", "viz/model.rrd"]
+                    + [f"viz/rollout_{d}.rrd" for d in dirs] + ["viz/evaluation.rrd"])
+    assert cfg["recordings"] == expected_rrd == report["demo"]["recordings"]
     listing = format_outputs(out, cfg["recordings"], 1.0)
     for r in expected_rrd:
         assert f"rerun {out / r}" in listing
-        assert (out / r).is_file() and (out / r).with_suffix(".png").is_file(), r
-    assert sorted(p.name for p in (out / "viz").iterdir()) == sorted(
-        n for r in expected_rrd for n in (r[4:], r[4:-4] + ".png"))
+        assert (out / r).is_file(), r
+    for r in expected_rrd[:-1]:
+        assert (out / r).with_suffix(".png").is_file(), r
+    s = read_summary(out / "viz" / "evaluation.rrd")
+    assert sum(e.startswith("/world/comparison/") and e.endswith("/start")
+               for e in s.entities) == 2 * len(dirs)
 
     # Read back: the dataset view of episode 0 with its belief re-run ...
     length = int(pd.read_parquet(out / "dataset" / "meta" / "episodes.parquet")
@@ -91,7 +103,8 @@ def test_demo_pipeline_tiny(tmp_path, rerun_cli, capfd):
         clouds = s.rows["/world/belief/particles"]
         assert clouds >= 1
         assert s.instances[("/world/belief/particles", "Points3D:positions")] == 40 * clouds
-        assert ("/world/policy/modes" in s.entities) == (d not in ("greedy", "infogain")), d
+        no_policy = d in ("greedy", "infogain", "coastal")
+        assert ("/world/policy/modes" in s.entities) == (not no_policy), d
     for r in expected_rrd:
         assert_verified(rerun_cli, out / r)
     # A view made later, from the renamed output, still finds the model the rollout used
@@ -111,10 +124,9 @@ def test_demo_no_recordings_flag(monkeypatch, tmp_path, capsys):
 
     def fake(out, **kw):
         seen.update(kw)
-        t = pd.DataFrame([{"controller": "gmr", "runs": 1, "success": 1.0,
-                           "median_path_m": 1.0, "median_time_s": 2.0, "wall_s": 3.0}])
-        t.attrs["recordings"] = []
-        return t
+        return {"config": {"runs": 1, "arm": "point"}, "comparison": {},
+                "thesis_uniform": {}, "pairs": [], "findings": [],
+                "demo": {"recordings": []}}
 
     monkeypatch.setattr(demo, "run_demo", fake)
     assert main(["demo", "--out", str(tmp_path / "d"), "--no-recordings"]) == 0

@@ -9,7 +9,7 @@ from pathlib import Path
 from blindsearch.argtypes import unit_or_keyword
 from blindsearch.errors import BadInput
 
-CONTROLLERS = ("gmr", "gmr-plain", "greedy", "hybrid", "infogain")
+CONTROLLERS = ("gmr", "gmr-plain", "greedy", "hybrid", "infogain", "coastal")
 
 
 def _vec3(text: str) -> tuple[float, float, float]:

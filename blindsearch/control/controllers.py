@@ -25,7 +25,9 @@ see :class:`SpeedLaw`. Names: ``gmr`` (direction-consistent GMR, the learned pol
 ``gmr-plain`` (expected value of the conditional), ``greedy`` (straight from x̂ to the
 goal), ``hybrid`` (gmr until the policy's rescaled U drops below a threshold, then greedy;
 the authors switch at 0.062), ``infogain`` (a one-ply active-belief planner after
-Algorithm 1 of ``papers/000``; see :class:`InfoGainController`).
+Algorithm 1 of ``papers/000``; see :class:`InfoGainController`), ``coastal`` (down to the
+table, to its nearest edge, along the edges to the corner nearest the goal, then in: the
+thesis's coastal-navigation baseline; see :class:`CoastalController`).
 
 The safety reflexes are not part of any controller: :func:`make_controller` wraps the
 controller it builds in a :class:`~blindsearch.control.reflexes.ReflexArbiter` with the
@@ -54,7 +56,8 @@ if TYPE_CHECKING:
 Particles = tuple[np.ndarray, np.ndarray]
 """The filter's ``(particles (N, 3), weights (N,))``, for a controller that wants them."""
 
-CONTROLLER_NAMES: tuple[str, ...] = ("gmr", "gmr-plain", "greedy", "hybrid", "infogain")
+CONTROLLER_NAMES: tuple[str, ...] = ("gmr", "gmr-plain", "greedy", "hybrid", "infogain",
+                                     "coastal")
 """Names accepted by :func:`make_controller`."""
 
 NEEDS_MODEL: frozenset[str] = frozenset({"gmr", "gmr-plain", "hybrid"})
@@ -515,6 +518,128 @@ class InfoGainController(Controller):
                 "n_azimuth": self.n_azimuth, "likelihood_floor": self.likelihood_floor}
 
 
+# ---------------------------------------------------------------------------- coastal
+class CoastalController(Controller):
+    """Coastal navigation (Roy & Thrun): keep to where touch tells the most, the table's
+    edges, and cross open surface only from the corner nearest the goal.
+
+    The thesis's third comparator. Phases, decided on the believed position x̂ alone:
+
+    1. **down**: x̂ more than ``contact`` above the top, over the table: straight down;
+       beside the table (or below its top): towards the point ``inset`` inside the
+       nearest rim, ``contact`` above the top;
+    2. **to the edge**: on the top, away from the rim: towards the nearest rim point
+       (``inset`` inside it), pressing down a little so the surface stays felt;
+    3. **along the edge**: within ``edge_band`` of the rim: along the rim, the shorter way
+       round, towards the table corner nearest the goal, held ``inset`` inside the rim;
+    4. **in**: within ``corner_radius`` of that corner: straight to the goal (greedy), and
+       it stays in this phase until x̂ leaves the top.
+
+    ``mode`` is always ``"coastal"``; ``phase`` names the phase; each change of phase
+    counts as a switch.
+    """
+
+    name = "coastal"
+
+    def __init__(self, scene: Scene, speed: SpeedLaw | None = None, inset: float = 0.003,
+                 edge_band: float = 0.01, corner_radius: float = 0.02,
+                 contact: float = 0.01, press: float = 0.3) -> None:
+        super().__init__(scene, speed)
+        for k, v in (("inset", inset), ("edge_band", edge_band),
+                     ("corner_radius", corner_radius), ("contact", contact)):
+            if not v > 0:
+                raise ValueError(f"{k} must be positive, got {v}")
+        if not 0 <= press <= 1:
+            raise ValueError(f"press must be in [0, 1], got {press}")
+        self.inset, self.edge_band = float(inset), float(edge_band)
+        self.corner_radius, self.contact, self.press = (float(corner_radius), float(contact),
+                                                        float(press))
+        t = scene.table
+        self._lo, self._hi = t.lo[:2] + self.inset, t.hi[:2] - self.inset
+        self._top = scene.table_top
+        g = scene.goal_center[:2]
+        corners = np.array([[x, y] for x in (self._lo[0], self._hi[0])
+                            for y in (self._lo[1], self._hi[1])])
+        self.corner = corners[int(np.argmin(np.linalg.norm(corners - g, axis=1)))]
+        self.phase = "down"
+
+    def reset(self, rng: np.random.Generator) -> None:
+        super().reset(rng)
+        self.phase = "down"
+
+    def _rim(self, xy: np.ndarray) -> tuple[np.ndarray, int]:
+        """The nearest point of the inset rim to ``xy`` and the axis it runs along (0: an
+        edge along x, at fixed y; 1: along y)."""
+        c = np.clip(xy, self._lo, self._hi)
+        gaps = np.array([c[0] - self._lo[0], self._hi[0] - c[0], c[1] - self._lo[1],
+                         self._hi[1] - c[1]])
+        k = int(np.argmin(gaps))
+        r = c.copy()
+        r[k // 2] = (self._lo, self._hi)[k % 2][k // 2]
+        return r, 1 - k // 2
+
+    def _perimeter(self, xy: np.ndarray) -> float:
+        """Arc length of a rim point, counter-clockwise from the (lo, lo) corner."""
+        (x0, y0), (x1, y1) = self._lo, self._hi
+        w, h = x1 - x0, y1 - y0
+        x, y = xy
+        if abs(y - y0) < 1e-9:
+            return x - x0
+        if abs(x - x1) < 1e-9:
+            return w + (y - y0)
+        if abs(y - y1) < 1e-9:
+            return w + h + (x1 - x)
+        return 2 * w + h + (y1 - y)
+
+    def _set(self, phase: str) -> None:
+        if phase != self.phase:
+            self.n_switches += 1
+            self.phase = phase
+
+    def direction(self, summary: BeliefSummary, heading: np.ndarray,
+                  belief: Particles | None = None) -> np.ndarray:
+        self.mode = "coastal"
+        x = np.asarray(summary.x_hat, dtype=float)
+        xy, above = x[:2], x[2] - self._top
+        over = bool(np.all(xy >= self._lo - self.inset) and np.all(xy <= self._hi + self.inset))
+        if not over or above < -self.contact:  # beside or below the top: back onto it
+            self._set("down")
+            r, _ = self._rim(xy)
+            return np.array([*(r - xy), self._top + self.contact - x[2]])
+        if above > self.contact and self.phase != "in":
+            self._set("down")
+            return np.array([0.0, 0.0, -1.0])
+        down = np.array([0.0, 0.0, -self.press])
+        if self.phase == "in" or np.linalg.norm(xy - self.corner) < self.corner_radius:
+            self._set("in")
+            return self.goal - x
+        r, axis = self._rim(xy)
+        to_rim = r - xy
+        if np.linalg.norm(to_rim) > self.edge_band and self.phase != "along":
+            self._set("to edge")
+            return np.array([*to_rim, 0.0]) / max(np.linalg.norm(to_rim), 1e-9) + down
+        self._set("along")
+        # the shorter way round the rim to the corner
+        (x0, y0), (x1, y1) = self._lo, self._hi
+        per = 2 * ((x1 - x0) + (y1 - y0))
+        ds = (self._perimeter(self.corner) - self._perimeter(r)) % per
+        ccw = ds <= per / 2
+        # counter-clockwise tangent on each side: +x on y0, +y on x1, -x on y1, -y on x0
+        t = np.zeros(2)
+        if axis == 0:
+            t[0] = 1.0 if abs(r[1] - y0) < 1e-9 else -1.0
+        else:
+            t[1] = 1.0 if abs(r[0] - x1) < 1e-9 else -1.0
+        if not ccw:
+            t = -t
+        return np.array([*(t + to_rim / self.edge_band), 0.0]) + down
+
+    def config(self) -> dict[str, Any]:
+        return {**super().config(), "inset": self.inset, "edge_band": self.edge_band,
+                "corner_radius": self.corner_radius, "contact": self.contact,
+                "press": self.press}
+
+
 # ---------------------------------------------------------------------------- factory
 def make_controller(name: str, model: PolicyModel | None = None, scene: Scene | None = None,
                     reflexes: str | Sequence[Any] | None = "default",
@@ -559,6 +684,8 @@ def make_controller(name: str, model: PolicyModel | None = None, scene: Scene | 
             inner: Controller = GreedyController(scene, speed, **params)
         elif name == "infogain":
             inner = InfoGainController(scene, speed, **params)
+        elif name == "coastal":
+            inner = CoastalController(scene, speed, **params)
         elif name == "hybrid":
             inner = HybridController(model, scene, speed, **params)
         else:

@@ -1,0 +1,241 @@
+"""``blindsearch evaluate``: the report's structure and invariants, the Dask backend against
+the local one, resuming after SIGKILL, bad input; and the coastal baseline's phases."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from blindsearch.cli import main
+from blindsearch.control import make_controller
+from blindsearch.evaluate import EvaluationConfig, RunStore, build_tasks, evaluate, run_task
+from blindsearch.evaluate.runner import TIMING_FIELDS
+from blindsearch.scene import Scene
+
+MODEL = Path(__file__).resolve().parents[1] / "data" / "policy_model"
+SCENE = Scene.default()
+# Tiny: 2 controllers x 3 uniform starts, 1 start a region, 2 ablation runs x 5, 1 random
+# teleport; 3 simulated seconds on the point probe, 100 particles.
+TINY = EvaluationConfig(controllers=("gmr", "greedy"), runs=3, region_runs=1, ablation_runs=2,
+                        teleport_runs=0, random_places=1, teleport_at=1.0, arm="point",
+                        seed=4, time_budget=3.0, n_particles=100)
+TINY_ARGS = ["--controllers", "gmr,greedy", "--runs", "3", "--region-runs", "1",
+             "--ablation-runs", "2", "--teleport-runs", "0", "--random-places", "1",
+             "--teleport-at", "1", "--arm", "point", "--seed", "4", "--time-budget", "3",
+             "--particles", "100"]
+
+
+def _comparable(report: dict) -> dict:
+    """The report without its ``run`` block (wall time, workers, date) and model path."""
+    out = {k: v for k, v in report.items() if k not in ("run", "model")}
+    out["model"] = {k: v for k, v in report["model"].items() if k != "path"}
+    return out
+
+
+def _record(rec: dict) -> dict:
+    return {k: v for k, v in rec.items() if k not in TIMING_FIELDS}
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    out = tmp_path_factory.mktemp("eval") / "tiny"
+    report = evaluate(MODEL, out, TINY, workers=2, show_progress=False, command="tiny")
+    return out, report
+
+
+def test_the_config_via_the_cli_is_the_tiny_one():
+    from blindsearch.cli import build_parser
+    from blindsearch.evaluate.commands import run_evaluate  # noqa: F401 - registered
+
+    args = build_parser().parse_args(["evaluate", str(MODEL), "--out", "x", *TINY_ARGS])
+    assert args.controllers == "gmr,greedy" and args.runs == 3 and args.arm == "point"
+
+
+def test_tasks_are_paired_and_unique():
+    tasks = build_tasks(TINY)
+    ids = [t["id"] for t in tasks]
+    assert len(ids) == len(set(ids))
+    comp = [t for t in tasks if t["experiment"] == "comparison"]
+    by = {c: [t for t in comp if t["config"] == c] for c in TINY.controllers}
+    # the same starts and the same random streams, run i of every controller
+    assert [t["start"] for t in by["gmr"]] == [t["start"] for t in by["greedy"]]
+    assert [t["seed"] for t in by["gmr"]] == [t["seed"] for t in by["greedy"]]
+    assert len({tuple(t["start"]) for t in by["gmr"]}) == TINY.runs
+    abl = [t for t in tasks if t["experiment"] == "ablations"]
+    assert len(abl) == 5 * TINY.ablation_runs  # 4 reflexes off in turn + none
+    assert {tuple(t["seed"]) for t in abl} == {tuple(t["seed"]) for t in by["gmr"][:2]}
+    # the greedy baseline gets every reflex the learned policy gets (fair, the default)
+    assert by["greedy"][0]["reflexes"] == by["gmr"][0]["reflexes"] != []
+    paper = build_tasks(replace(TINY, reflexes="default"))
+    assert [t for t in paper if t["config"] == "greedy"][0]["reflexes"] == []
+    tel = [t for t in tasks if t["experiment"] == "teleport"]
+    assert len(tel) == 1 and tel[0]["place"] == "random" and tel[0]["init"] == "perfect"
+    # the whole plan is a function of the configuration
+    assert build_tasks(TINY) == tasks
+    assert build_tasks(replace(TINY, seed=5)) != tasks
+
+
+def test_report_structure_and_invariants(tiny):
+    out, rep = tiny
+    on_disk = json.loads((out / "report.json").read_text())
+    assert _comparable(on_disk) == _comparable(json.loads(json.dumps(rep)))
+    assert (out / "report.md").read_text().startswith("# Evaluation")
+    for png in ("distance.png", "uncertainty.png", "trajectories.png", "teleport.png"):
+        assert (out / png).stat().st_size > 1000, png
+    assert set(rep["comparison"]) == {"gmr", "greedy"}
+    assert len(rep["starts"]) == TINY.runs and all(len(s) == 3 for s in rep["starts"])
+    recs = RunStore(out).records(build_tasks(TINY))
+    for c, s in rep["comparison"].items():
+        mine = [r for r in recs if r["experiment"] == "comparison" and r["config"] == c]
+        assert [r["start"] for r in mine] == rep["starts"]  # paired
+        assert s["runs"] == TINY.runs and 0 <= s["reached"] <= s["runs"]
+        assert s["reached"] == sum(r["reached"] for r in mine)
+        lo, hi = s["success_ci95"]
+        assert 0 <= lo <= s["reached"] / s["runs"] <= hi <= 1
+        assert sum(s["failures"].values()) == s["runs"] - s["reached"]
+    for reg, d in rep["regions"].items():
+        assert reg in {r.name for r in SCENE.start_regions}
+        assert all(v["runs"] == TINY.region_runs for v in d.values())
+    assert len(rep["ablations"]) == 5
+    for s in rep["ablations"].values():
+        lo, hi = s["against_gmr"]["difference_ci"]
+        assert -1 <= lo <= s["against_gmr"]["difference"] <= hi <= 1
+    t = rep["teleport"]["all"]
+    assert t["runs"] == 1 and 0 <= t["found"] <= 1 and 0 <= t["recovered"] <= 1
+    lo, hi = t["found_ci95"]
+    assert 0 <= lo <= hi <= 1
+    for f in rep["findings"]:
+        assert set(f) == {"claim", "reproduced", "evidence"}
+        assert f["reproduced"] in (True, False, None) and f["evidence"]
+    assert "mujoco" in rep["versions"] and "numpy" in rep["versions"]
+    for u in rep["u_over_time"].values():
+        assert len(u["t"]) == len(u["median"]) == len(u["n"])
+        assert u["n"][0] == TINY.runs  # every run is running at t = 0
+    assert rep["run"]["runs"] == rep["run"]["runs_this_time"] == len(recs)
+
+
+def test_an_existing_evaluation_is_refused_without_resume_and_completed_with_it(tiny, capsys):
+    out, rep = tiny
+    assert main(["evaluate", str(MODEL), "--out", str(out), *TINY_ARGS]) == 2
+    assert "--resume" in capsys.readouterr().err
+    # a different configuration is refused on resume, naming what differs
+    bad = [*TINY_ARGS[:-1], "101"]
+    assert main(["evaluate", str(MODEL), "--out", str(out), *bad, "--resume"]) == 2
+    assert "n_particles" in capsys.readouterr().err
+
+
+def test_dask_cluster_gives_the_local_runs(tiny, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    out, _ = tiny
+    tasks = build_tasks(TINY)
+    local = RunStore(out)
+    pick = [t for t in tasks if t["experiment"] in ("comparison", "teleport")][::2]
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        cfg = replace(TINY)
+        from blindsearch.parallel import iter_tasks
+
+        shared = {"config": cfg.to_dict(), "models": {"model": str(MODEL.resolve()),
+                                                      "reference": None}}
+        got = dict(iter_tasks(run_task, [(t, shared) for t in pick],
+                              cluster=cluster.scheduler_address))
+    assert len(got) == len(pick)
+    for i, t in enumerate(pick):
+        assert _record(got[i]) == _record(local.get(t["id"])), t["id"]
+
+
+def test_sigkill_midway_then_resume_gives_the_same_report(tiny, tmp_path):
+    _, ref = tiny
+    out = tmp_path / "killed"
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+    cmd = [sys.executable, "-m", "blindsearch", "evaluate", str(MODEL), "--out", str(out),
+           *TINY_ARGS, "--workers", "2"]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    n_tasks = len(build_tasks(TINY))
+    deadline = time.time() + 300
+    done = 0
+    while time.time() < deadline and proc.poll() is None:
+        done = len(list((out / "runs").glob("*/*/*.json"))) if (out / "runs").exists() else 0
+        if done >= 3:
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, "the evaluation ended before it could be killed"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = len(list((out / "runs").glob("*/*/*.json")))
+    assert 3 <= done < n_tasks and not (out / "report.json").exists()
+    rc = main(["evaluate", str(MODEL), "--out", str(out), *TINY_ARGS, "--resume",
+               "--workers", "2"])
+    assert rc == 0
+    resumed = json.loads((out / "report.json").read_text())
+    assert resumed["run"]["resumed"] and resumed["run"]["runs_this_time"] < n_tasks
+    assert _comparable(resumed) == _comparable(json.loads(json.dumps(ref)))
+    assert (out / "evaluation.rrd").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("argv, text", [
+    (["--controllers", "gmr,nope"], "unknown controller"),
+    (["--runs", "0"], "--runs"),
+    (["--teleport-at", "500"], "--teleport-at"),
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, text):
+    rc = main(["evaluate", str(MODEL), "--out", str(tmp_path / "e"), *argv])
+    err = capsys.readouterr().err
+    assert rc == 2 and text in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "e").exists()
+
+
+def test_a_missing_model_is_bad_input(tmp_path, capsys):
+    assert main(["evaluate", str(tmp_path / "none"), "--out", str(tmp_path / "e")]) == 2
+    assert "no such model" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------ coastal
+def _dir(ctrl, x):
+    d = ctrl.direction(SimpleNamespace(x_hat=np.asarray(x, float)), np.zeros(3))
+    return d / np.linalg.norm(d)
+
+
+def test_coastal_goes_down_then_to_the_nearest_edge_then_round_to_the_goal_corner():
+    c = make_controller("coastal", scene=SCENE, reflexes="none")
+    c.reset(np.random.default_rng(0))
+    top = SCENE.table_top
+    assert np.allclose(c.corner, [0.247, 0.347])  # the table corner nearest the goal
+    # in the air over the table: straight down
+    assert np.allclose(_dir(c, [0.0, 0.0, 0.15]), [0, 0, -1]) and c.phase == "down"
+    # on the top, nearer the -x edge than any other: towards it, pressing down
+    d = _dir(c, [-0.2, 0.0, top + 0.005])
+    assert c.phase == "to edge" and d[0] < -0.9 and d[2] < 0 and abs(d[1]) < 1e-9
+    # on the -x edge at y = 0: the shorter way to (+x, +y) is +y along it
+    d = _dir(c, [-0.247, 0.0, top + 0.005])
+    assert c.phase == "along" and d[1] > 0.9 and abs(d[0]) < 0.1
+    # on the -y edge at x = +0.2: +x then +y (0.74 m) is shorter than round by -x (1.6 m)
+    d = _dir(c, [0.2, -0.347, top + 0.005])
+    assert d[0] > 0.9
+    # at the corner: straight to the goal, and it keeps going there
+    d = _dir(c, [0.24, 0.34, top + 0.005])
+    g = SCENE.goal_center - np.array([0.24, 0.34, top + 0.005])
+    assert c.phase == "in" and np.allclose(d, g / np.linalg.norm(g))
+    _dir(c, [0.2, 0.25, top + 0.005])
+    assert c.phase == "in"
+    # beside the table, below its top: back up onto it
+    d = _dir(c, [0.35, 0.0, -0.03])
+    assert c.phase == "down" and d[0] < 0 and d[2] > 0
+
+
+def test_coastal_rejects_bad_parameters():
+    from blindsearch.errors import BadInput
+
+    with pytest.raises(BadInput, match="inset"):
+        make_controller("coastal", scene=SCENE, inset=0.0)
