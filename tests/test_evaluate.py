@@ -80,6 +80,11 @@ def test_tasks_are_paired_and_unique():
     assert [t for t in paper if t["config"] == "greedy"][0]["reflexes"] == []
     tel = [t for t in tasks if t["experiment"] == "teleport"]
     assert len(tel) == 1 and tel[0]["place"] == "random" and tel[0]["init"] == "perfect"
+    # the robot's initial belief is its start region (uniform starts: the above region)
+    assert {t["init"] for t in comp} == {"above"}
+    assert all(t["init"] == t["start_label"] for t in tasks if t["experiment"] == "regions")
+    above = SCENE.start_region("above")
+    assert above.contains(np.asarray([t["start"] for t in comp])).all()
     # the whole plan is a function of the configuration
     assert build_tasks(TINY) == tasks
     assert build_tasks(replace(TINY, seed=5)) != tasks

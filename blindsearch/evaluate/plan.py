@@ -6,6 +6,10 @@ where, with which teleport, with which random stream. Nothing else decides a run
 so a task gives the same result in this process, in a local worker or on a Dask worker,
 and a finished task never needs running again (``--resume``).
 
+Every run starts with the belief the paper's robot has: uniform over its start region (the
+``above`` region for starts uniform over the table), or, for the false-belief runs, the
+true start (a perfect belief).
+
 Pairing: run ``i`` of an experiment starts from the same point *and* draws from the same
 random stream (``SeedSequence(seed, spawn_key=(experiment, i))``) in every configuration,
 so differences between controllers are differences of the controllers, and the statistics
@@ -192,10 +196,13 @@ def random_places(scene: Scene, n: int, seed: int) -> list[tuple[float, float, f
 
 def _task(experiment: str, name: str, cfg: dict[str, Any], index: int, seed_key: tuple,
           start: Any, label: str, seed: int, **extra: Any) -> Task:
+    # The robot knows which region it starts in (the paper's setting): its initial belief
+    # is that region, uniform ("uniform" starts: the above region they are drawn from).
+    extra.setdefault("init", UNIFORM_REGION if label == "uniform" else label)
     return {"id": f"{experiment}/{name}/{index:04d}", "experiment": experiment,
             "config": name, "index": index, **cfg,
-            "start": [float(v) for v in start] if not isinstance(start, str) else start,
-            "start_label": label, "seed": [int(seed), *seed_key], **extra}
+            "start": [float(v) for v in start], "start_label": label,
+            "seed": [int(seed), *seed_key], **extra}
 
 
 def build_tasks(config: EvaluationConfig) -> list[Task]:

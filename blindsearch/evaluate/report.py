@@ -19,7 +19,7 @@ Comparisons are paired (same starts, same random streams): success by
 distance and ``u_mean`` by :func:`blindsearch.stats.compare_paired` (Wilcoxon signed-rank
 on the pairs where both have a value). A finding is ``reproduced`` when its direction holds
 and its paired test gives p < :data:`ALPHA`; ``None`` when the evaluation lacks what it
-needs (a controller not run).
+needs (a controller not run, fewer than :data:`MIN_PAIRS` pairs to test).
 """
 
 from __future__ import annotations
@@ -36,6 +36,9 @@ from blindsearch.outputs import atomic_path
 from blindsearch.stats import compare_paired, compare_success, success_interval
 
 ALPHA = 0.05
+MIN_PAIRS = 6
+"""Fewer pairs than this and the exact Wilcoxon test cannot reach p < 0.05 (its smallest
+two-sided p with n pairs is 2 / 2**n): the finding is "not evaluated", not "not reproduced"."""
 U_HORIZON = 20.0
 """Seconds over which ``u_mean`` averages U."""
 
@@ -146,8 +149,9 @@ def findings(comp: dict[str, dict], pairs: dict[tuple[str, str], dict],
             return None, f"{a} or {b} was not run"
         c = pairs[(a, b)][measure]
         md, p = c["median_difference"], c["p_wilcoxon"]
-        if c["pairs"] < 2 or not math.isfinite(md):
-            return None, f"{a} - {b}: {c['pairs']} pairs with a value in both (too few to test)"
+        if c["pairs"] < MIN_PAIRS or not math.isfinite(md):
+            return None, (f"{a} - {b}: {c['pairs']} pairs with a value in both, too few for "
+                          f"the paired test to reach p < {ALPHA} (it needs {MIN_PAIRS})")
         ok = bool(md < 0 and math.isfinite(p) and p < ALPHA)
         why = "" if ok or md >= 0 else " (the direction holds, not significantly: more runs)"
         return ok, (f"{a} - {b}: median paired difference {md:+.3g} over {c['pairs']} pairs, "

@@ -63,10 +63,13 @@ def run_task(task: Task, shared: dict[str, Any]) -> dict[str, Any]:
                            reflexes=list(task["reflexes"]))
     tel = task.get("teleport")
     teleport = Teleport(target=tuple(tel["target"]), at_time=tel["at_time"]) if tel else None
+    init = task.get("init")
+    if init not in (None, "perfect", "workspace"):
+        init = scene.start_region(init)  # the region as a box: the start stays as given
     seed = np.random.SeedSequence(task["seed"][0], spawn_key=tuple(task["seed"][1:]))
     res = run_episode(ctrl, scene, np.asarray(task["start"], dtype=float),
                       np.random.default_rng(seed), teleport=teleport, arm=cfg["arm"],
-                      n_particles=cfg["n_particles"], init=task.get("init"),
+                      n_particles=cfg["n_particles"], init=init,
                       time_budget=cfg["time_budget"], belief_every=cfg["belief_every"])
     s, traj = res.summary, res.trajectory
     t = traj["t"].to_numpy()
