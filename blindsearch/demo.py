@@ -4,8 +4,8 @@
 2. **belief**: reconstruct each demonstrator's belief -> training triples;
 3. **fit**: the segmented, BIC-selected 7-D policy GMM;
 4. **evaluate**: :func:`blindsearch.evaluate.evaluate` on the fitted model at a reduced
-   size: every controller (gmr, gmr-plain, greedy, hybrid, infogain, coastal; and the
-   authors' ``model_full`` as ``gmr-reference`` with ``--reference-model DIR``) from the
+   size: the paper's controllers and the thesis's third (gmr, greedy, hybrid, coastal; and
+   the authors' ``model_full`` as ``gmr-reference`` with ``--reference-model DIR``) from the
    same starts uniform over the table (the paper's setting, paired), on the simulated WAM
    (or ``--arm point``), into ``OUT/evaluation/`` (``report.md``, ``report.json``, the
    figures); the command's output opens with its headline table and the paired verdicts,
@@ -62,7 +62,7 @@ class DemoSettings:
     trials: int = 8
     particles: int = 500
     k_max: int = 20
-    runs: int = 8
+    runs: int = 6
     time_budget: float = 90.0
     belief_every: int = 2
     record_particles: int = 300
@@ -73,7 +73,9 @@ class DemoSettings:
                    time_budget=20.0, belief_every=4, record_particles=150)
 
 
-DEMO_CONTROLLERS = ("gmr", "gmr-plain", "greedy", "hybrid", "infogain", "coastal")
+DEMO_CONTROLLERS = ("gmr", "greedy", "hybrid", "coastal")
+"""The paper's three controllers and the thesis's third comparator (``blindsearch evaluate``
+runs gmr-plain and infogain too): what fits in the demo's minutes."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -97,7 +99,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="embodiment for the rollouts (default: the WAM when available)")
     p.add_argument("--runs", type=int, default=None,
                    help="paired evaluation runs per controller, from starts uniform over "
-                        "the table (default 8; --quick 2)")
+                        "the table (default 6; --quick 2)")
     p.add_argument("--no-recordings", dest="recordings", action="store_false",
                    help="do not write the Rerun recordings (OUT/viz/*.rrd and their PNGs)")
     p.set_defaults(func=cmd_demo)

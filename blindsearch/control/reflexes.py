@@ -338,7 +338,7 @@ DEFAULT_REFLEXES: tuple[str, ...] = tuple(REFLEXES)
 def default_reflexes(controller: str) -> tuple[str, ...]:
     """The reflex names a controller runs with when none are asked for: every reflex for
     the learned controllers (``gmr``, ``gmr-plain``, ``hybrid``), none for the baselines
-    (``greedy``, ``infogain``), as in the paper."""
+    (``greedy``, ``infogain``, ``coastal``), as in the paper."""
     return DEFAULT_REFLEXES if controller in NEEDS_MODEL else ()
 
 
