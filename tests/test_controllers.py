@@ -115,6 +115,29 @@ def test_hybrid_switches_on_the_models_scaled_u_and_back():
     assert c.mode == "gmr" and c.n_switches >= 2
 
 
+def test_hybrid_auto_threshold_is_the_authors_belief_width_on_the_models_scale():
+    from blindsearch.control.controllers import hybrid_threshold
+    from blindsearch.models.chambrier import DEFAULT_U_BOUNDS
+
+    lo, hi = DEFAULT_U_BOUNDS["H_upper"]
+    # on the U map the authors' models get, the authors' own 0.062
+    authors = _one_component_policy(np.array([1.0, 0.0, 0.0]), u_feature="H_upper",
+                                    u_bounds=(lo, hi))
+    assert hybrid_threshold(authors) == pytest.approx(0.062, abs=1e-12)
+    # on another model's scale, the same raw U: -12.41 nats, a belief about 4 mm wide
+    raw = lo + 0.062 * (hi - lo)
+    assert raw == pytest.approx(-12.41, abs=0.01)
+    sigma = np.exp((raw - 1.5 * np.log(2 * np.pi * np.e)) / 3)
+    assert 0.0035 < sigma < 0.0045
+    ours = _one_component_policy(np.array([1.0, 0.0, 0.0]), u_feature="H_upper",
+                                 u_bounds=(-14.39, -0.65))
+    assert hybrid_threshold(ours) == pytest.approx((raw + 14.39) / 13.74, abs=1e-9)
+    c = make_controller("hybrid", model=ours, scene=SCENE, reflexes="none")
+    assert c.threshold == pytest.approx(hybrid_threshold(ours))
+    with pytest.raises(BadInput, match="threshold"):
+        make_controller("hybrid", model=ours, scene=SCENE, threshold="high")
+
+
 def test_voxel_entropy_closed_forms():
     v = 0.01
     pts = (np.arange(64)[:, None] * np.array([1.0, 0.0, 0.0]) + 0.5) * v  # one per voxel

@@ -85,6 +85,11 @@ def test_tasks_are_paired_and_unique():
     assert all(t["init"] == t["start_label"] for t in tasks if t["experiment"] == "regions")
     above = SCENE.start_region("above")
     assert above.contains(np.asarray([t["start"] for t in comp])).all()
+    # the authors' model runs as one more configuration of the learned controller
+    ref = [t for t in build_tasks(replace(TINY, reference=True))
+           if t["config"] == "gmr-reference"]
+    assert {t["experiment"] for t in ref} == {"comparison", "regions"}
+    assert {(t["controller"], t["model"]) for t in ref} == {("gmr", "reference")}
     # the whole plan is a function of the configuration
     assert build_tasks(TINY) == tasks
     assert build_tasks(replace(TINY, seed=5)) != tasks
@@ -204,6 +209,10 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, text):
 def test_a_missing_model_is_bad_input(tmp_path, capsys):
     assert main(["evaluate", str(tmp_path / "none"), "--out", str(tmp_path / "e")]) == 2
     assert "no such model" in capsys.readouterr().err
+    assert main(["evaluate", str(MODEL), "--out", str(tmp_path / "e"), "--reference-model",
+                 str(tmp_path / "none")]) == 2
+    assert "--reference-model" in capsys.readouterr().err
+    assert not (tmp_path / "e").exists()
 
 
 # ------------------------------------------------------------------------ coastal

@@ -27,6 +27,10 @@ def _u_floor(text: str) -> float | str | None:
     return unit_or_keyword(text, ("auto", "none"))
 
 
+def _unit_or_auto(text: str) -> float | str:
+    return unit_or_keyword(text, ("auto",))
+
+
 def add_reflex_arguments(p: argparse.ArgumentParser) -> None:
     """The safety reflexes' options (blindsearch.control.reflexes), for any controller."""
     g = p.add_argument_group(
@@ -152,8 +156,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--frame-offset", type=_vec3, default=(0.0, 0.0, 0.0), metavar="DX,DY,DZ",
                    help="gmr/gmr-plain/hybrid: added to x̂ before the model is conditioned "
                         "(m; the model's frame relative to the fingertip's; default 0,0,0)")
-    p.add_argument("--hybrid-threshold", type=float, default=0.062,
-                   help="hybrid: switch to greedy below this rescaled U (default 0.062)")
+    p.add_argument("--hybrid-threshold", type=_unit_or_auto, default="auto",
+                   metavar="U|auto",
+                   help="hybrid: switch to greedy below this rescaled U (default auto: the "
+                        "authors' 0.062 carried to the model's U scale, the same belief "
+                        "width; exactly 0.062 on the authors' models)")
     p.add_argument("--record-particles", type=int, default=0, metavar="N",
                    help="keep N particles every 10 belief steps for the viewer (default 0)")
     p.set_defaults(func=cmd_rollout)

@@ -24,8 +24,9 @@ Speed (method.md section 6, the paper's eq. 11) is the same for all of them:
 see :class:`SpeedLaw`. Names: ``gmr`` (direction-consistent GMR, the learned policy),
 ``gmr-plain`` (expected value of the conditional), ``greedy`` (straight from x̂ to the
 goal), ``hybrid`` (gmr until the policy's rescaled U drops below a threshold, then greedy;
-the authors switch at 0.062), ``infogain`` (a one-ply active-belief planner after
-Algorithm 1 of ``papers/000``; see :class:`InfoGainController`), ``coastal`` (down to the
+the authors switch at 0.062 of their U scale: :func:`hybrid_threshold`), ``infogain`` (a
+one-ply active-belief planner after Algorithm 1 of ``papers/000``; see
+:class:`InfoGainController`), ``coastal`` (down to the
 table, to its nearest edge, along the edges to the corner nearest the goal, then in: the
 thesis's coastal-navigation baseline; see :class:`CoastalController`).
 
@@ -276,19 +277,47 @@ class GMRController(Controller):
                 "gmr_params": self.gmr_params, **self.input.config()}
 
 
+AUTHORS_HYBRID_THRESHOLD = 0.062
+"""The authors' hybrid switches when their rescaled U drops below this."""
+
+
+def hybrid_threshold(model: PolicyModel) -> float:
+    """The authors' switch, carried to ``model``'s own U scale: the raw U at which their
+    hybrid switches, read through the U map this project gives their models
+    (:data:`blindsearch.models.chambrier.DEFAULT_U_BOUNDS`: 0.062 of the way from a belief
+    3 mm wide to one uniform over the workspace, -12.41 nats of ``H_upper``, a belief about
+    4 mm wide), rescaled by ``model.u_bounds``. On the authors' own models (imported with
+    those bounds) this is exactly 0.062; on a model fitted here, whose U range comes from
+    its training triples, it is the same belief width, not the same fraction of a different
+    range (0.062 of ``data/policy_model``'s -14.4..-0.6 nats would be -13.5 nats, narrower
+    than any belief the robot's filter reaches, and the hybrid would never switch)."""
+    from blindsearch.models.chambrier import DEFAULT_U_BOUNDS
+
+    lo, hi = DEFAULT_U_BOUNDS.get(model.u_feature, DEFAULT_U_BOUNDS["H_upper"])
+    raw = lo + AUTHORS_HYBRID_THRESHOLD * (hi - lo)
+    return float(model.scale_u(raw))
+
+
 class HybridController(GMRController):
     """The learned policy until localised, then greedy (the paper's hybrid).
 
     Switches to greedy when the policy's rescaled U (``model.scale_u``, in [0, 1]) drops
-    below ``threshold`` (the authors' 0.062), and back to the policy when it rises above
-    ``threshold + hysteresis`` (a false belief discovered: U grows again). Each hand-over
-    counts as a mode switch. Other keyword arguments are :class:`GMRController`'s.
+    below ``threshold``, and back to the policy when it rises above ``threshold +
+    hysteresis`` (a false belief discovered: U grows again). Each hand-over counts as a
+    mode switch. ``threshold="auto"`` (the default) is :func:`hybrid_threshold`: the
+    authors' 0.062 carried to the model's U scale. Other keyword arguments are
+    :class:`GMRController`'s.
     """
 
     def __init__(self, model: PolicyModel, scene: Scene, speed: SpeedLaw | None = None,
-                 threshold: float = 0.062, hysteresis: float = 0.05, **gmr: Any) -> None:
+                 threshold: float | str = "auto", hysteresis: float = 0.05,
+                 **gmr: Any) -> None:
         super().__init__(model, scene, speed, plain=False, **gmr)
         self.name = "hybrid"
+        if threshold == "auto":
+            threshold = hybrid_threshold(model)
+        elif isinstance(threshold, str):
+            raise ValueError(f"threshold must be a number or 'auto', got {threshold!r}")
         self.threshold = float(threshold)
         self.hysteresis = float(hysteresis)
         self._greedy = False
