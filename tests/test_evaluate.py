@@ -253,3 +253,62 @@ def test_coastal_rejects_bad_parameters():
 
     with pytest.raises(BadInput, match="inset"):
         make_controller("coastal", scene=SCENE, inset=0.0)
+
+
+# ------------------------------------------------------------------- findings logic
+def _synthetic(config: str, i: int, reached: bool, distance: float, u: float) -> dict:
+    return {"id": f"comparison/{config}/{i:04d}", "experiment": "comparison",
+            "config": config, "index": i, "controller": config, "reflexes": [],
+            "start": [0.0, 0.0, 0.15], "start_label": "uniform", "place": None,
+            "reached": reached, "time": 10.0 * distance, "distance": distance,
+            "final_error": 0.0, "localised_at": None, "failure": None if reached else "stuck",
+            "lost_place": None, "end_place": "goal", "end": [0, 0, 0], "n_switches": 0,
+            "reflex_starts": {}, "teleported_at": None, "recovered": None,
+            "relocalised_after": None, "u": [u] * 21, "path": [[0, 0, 0]], "wall_time": 1.0}
+
+
+def _report(n: int, greedy_longer: bool) -> dict:
+    from blindsearch.evaluate.report import build_report
+
+    cfg = replace(TINY, controllers=("gmr", "greedy", "hybrid"), runs=n, ablation_runs=0,
+                  random_places=0)
+    rng = np.random.default_rng(0)
+    recs = []
+    for i in range(n):
+        base = rng.uniform(0.8, 1.2)
+        g = base + (0.5 if greedy_longer else -0.5)
+        recs += [_synthetic("gmr", i, True, base, -10.0 - rng.uniform()),
+                 _synthetic("hybrid", i, True, base - 0.1, -10.5 - rng.uniform()),
+                 _synthetic("greedy", i, True, g, -6.0 - rng.uniform())]
+    return build_report(cfg, recs, {"path": "m"}, {}), recs
+
+
+def test_findings_follow_the_paired_tests():
+    claims = {f["claim"].split(" (")[0]: f for f in _report(10, True)[0]["findings"]}
+    assert claims["Greedy travels the longest from uniform starts"]["reproduced"] is True
+    assert claims["The hybrid travels the shortest"]["reproduced"] is True
+    assert claims["The learned policy and the hybrid reduce the uncertainty U faster "
+                  "than greedy"]["reproduced"] is True
+    assert claims["Every teleport recovered"]["reproduced"] is None  # none were run
+    claims = {f["claim"].split(" (")[0]: f for f in _report(10, False)[0]["findings"]}
+    assert claims["Greedy travels the longest from uniform starts"]["reproduced"] is False
+    assert claims["The hybrid travels the shortest"]["reproduced"] is False
+    # five pairs: the exact Wilcoxon test cannot reach p < 0.05, so nothing is claimed
+    claims = {f["claim"].split(" (")[0]: f for f in _report(5, True)[0]["findings"]}
+    assert claims["Greedy travels the longest from uniform starts"]["reproduced"] is None
+    assert "too few" in claims["Greedy travels the longest from uniform starts"]["evidence"]
+
+
+def test_report_numbers_match_a_direct_computation():
+    from scipy.stats import wilcoxon
+
+    rep, recs = _report(10, True)
+    d = {c: np.array([r["distance"] for r in recs if r["config"] == c])
+         for c in ("gmr", "greedy")}
+    s = rep["comparison"]["greedy"]
+    assert s["distance_mean"] == pytest.approx(d["greedy"].mean())
+    assert s["distance_sd"] == pytest.approx(d["greedy"].std(ddof=1))
+    assert s["success_ci95"][0] == pytest.approx(0.722, abs=1e-3)  # Wilson, 10 of 10
+    p = [q for q in rep["pairs"] if q["a"] == "gmr" and q["b"] == "greedy"][0]
+    assert p["distance"]["median_difference"] == pytest.approx(-0.5)
+    assert p["distance"]["p_wilcoxon"] == pytest.approx(wilcoxon(d["gmr"], d["greedy"]).pvalue)
