@@ -362,13 +362,14 @@ def plot_trajectories(report: dict[str, Any], records: list[dict[str, Any]], sce
             demos = {"uniform": [p for v in demonstrations.values() for p in v]}
         rows.append(("demonstrations", demos))
     rows.append((controller, runs))
-    fig, axes = plt.subplots(len(rows), len(columns), figsize=(3.2 * max(len(columns), 2),
-                                                                3.4 * len(rows)),
-                             squeeze=False)
+    # One start set: the panels side by side; several: a row per source, a column per set.
+    side = len(columns) == 1
+    shape = (1, len(rows)) if side else (len(rows), len(columns))
+    fig, axes = plt.subplots(*shape, figsize=(3.4 * shape[1], 3.6 * shape[0]), squeeze=False)
     t, g, ws = scene.table, scene.goal, scene.workspace
     for i, (label, paths) in enumerate(rows):
         for j, reg in enumerate(columns):
-            ax = axes[i, j]
+            ax = axes[0, i] if side else axes[i, j]
             ax.add_patch(Rectangle(t.lo[:2], *t.size[:2], fc="0.9", ec="0.3"))
             ax.add_patch(Rectangle(g.lo[:2], *g.size[:2], fc="gold", ec="k"))
             for p in paths.get(reg, []):
