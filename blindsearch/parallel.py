@@ -111,20 +111,28 @@ def _indexed(fn: Callable[..., Any], i: int, task: tuple, parent: int | None) ->
     return i, _pinned(fn, task, parent)
 
 
-def _iter_dask(fn: Callable[..., Any], tasks: list[tuple], address: str
-               ) -> Iterator[tuple[int, Any]]:
+def dask_client(address: str) -> Any:
+    """A :class:`distributed.Client` of the scheduler at ``address``; :class:`BadInput` when
+    Dask is not installed or the scheduler cannot be reached within 10 s."""
     from blindsearch.errors import BadInput
 
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError:
         raise BadInput("--cluster needs Dask distributed: pip install "
                        "'blindsearch[cluster]'") from None
     try:
-        client = Client(address, timeout="10s")
-    except (OSError, TimeoutError) as e:
+        return Client(address, timeout="10s")
+    except (OSError, TimeoutError, ValueError) as e:
         raise BadInput(f"cannot reach the Dask scheduler at {address}: {e}",
                        where="option --cluster") from None
+
+
+def _iter_dask(fn: Callable[..., Any], tasks: list[tuple], address: str
+               ) -> Iterator[tuple[int, Any]]:
+    from distributed import as_completed
+
+    client = dask_client(address)
     try:
         futures = client.map(_indexed, [fn] * len(tasks), range(len(tasks)), tasks,
                              [None] * len(tasks), pure=False)

@@ -206,6 +206,19 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, text):
     assert not (tmp_path / "e").exists()
 
 
+def test_an_unreachable_cluster_is_bad_input_and_writes_nothing(tmp_path, capsys):
+    pytest.importorskip("distributed")
+    import socket
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    rc = main(["evaluate", str(MODEL), "--out", str(tmp_path / "e"), *TINY_ARGS,
+               "--cluster", f"tcp://127.0.0.1:{port}"])
+    assert rc == 2 and "cannot reach the Dask scheduler" in capsys.readouterr().err
+    assert not (tmp_path / "e").exists()
+
+
 def test_a_missing_model_is_bad_input(tmp_path, capsys):
     assert main(["evaluate", str(tmp_path / "none"), "--out", str(tmp_path / "e")]) == 2
     assert "no such model" in capsys.readouterr().err

@@ -134,6 +134,10 @@ def evaluate(model: str | Path, out: str | Path, config: EvaluationConfig | None
         raise BadInput("a model is needed", where="MODEL")
     models = {"model": str(Path(model).resolve()),
               "reference": None if ref is None else str(Path(reference_model).resolve())}
+    if cluster is not None:  # unreachable: say so before anything is written
+        from blindsearch.parallel import dask_client
+
+        dask_client(cluster).close()
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise BadInput("exists and is not a directory", path=str(out), where="option --out")
