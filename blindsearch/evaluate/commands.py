@@ -42,8 +42,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    metavar="N", help="paired starts per start region, per controller "
                                      "(default %(default)s)")
     p.add_argument("--ablation-runs", type=_count, default=d["ablation_runs"].default,
-                   metavar="N", help="runs of each ablation (the first N uniform starts; "
-                                     "default %(default)s; 0: no ablations)")
+                   metavar="N", help="runs of each ablation (the first N uniform starts, "
+                                     "so at most --runs; default %(default)s; 0: none)")
     p.add_argument("--teleport-runs", type=_count, default=d["teleport_runs"].default,
                    metavar="N", help="false-belief runs per paper place (default "
                                      "%(default)s, the paper's)")
