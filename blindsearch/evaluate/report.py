@@ -522,7 +522,14 @@ def write_markdown(report: dict[str, Any], path: Path, figures: dict[str, str],
     for title, name in figures.items():
         L.append(f"### {title}\n\n![{title}]({name})\n")
     v = report["versions"]
-    L += ["## Provenance", "", f"Model: {report['model']}", "",
+    m = report["model"]
+    prov = m.get("provenance") or {}
+    L += ["## Provenance", "",
+          f"Model: `{m.get('path')}`, {m.get('n_components')} components, U feature "
+          f"{m.get('u_feature')}, U bounds {m.get('u_bounds')}, fitted on "
+          f"{prov.get('n_triples', '?')} triples (data sha256 "
+          f"{str(prov.get('data_sha256', '?'))[:12]}); the whole provenance is in "
+          "report.json.", "",
           "Software: " + ", ".join(f"{k} {val}" for k, val in v.items()), ""]
     with atomic_path(path) as tmp:
         tmp.write_text("\n".join(L) + "\n")
