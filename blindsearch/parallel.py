@@ -68,18 +68,14 @@ def map_tasks(fn: Callable[..., Any], tasks: Sequence[tuple], workers: int | Non
     """Call ``fn(*task)`` for every task, in order, returning the results in order.
 
     ``workers=1`` runs in this process (easiest to debug and profile); more uses joblib's
-    loky process pool. A progress bar is shown on a terminal.
+    loky process pool (:func:`iter_tasks`). A progress bar is shown on a terminal.
     """
-    workers = resolve_workers(workers)
     tasks = list(tasks)
-    if workers == 1 or len(tasks) <= 1:
-        return [_pinned(fn, t) for t in progress(tasks, total=len(tasks), desc=desc,
-                                                  enabled=show_progress)]
-    from joblib import Parallel, delayed
-
-    runner = Parallel(n_jobs=min(workers, len(tasks)), backend="loky", return_as="generator")
-    gen = runner(delayed(_pinned)(fn, t, os.getpid()) for t in tasks)
-    return list(progress(gen, total=len(tasks), desc=desc, enabled=show_progress))
+    out: list[Any] = [None] * len(tasks)
+    for i, result in progress(iter_tasks(fn, tasks, workers), total=len(tasks), desc=desc,
+                              enabled=show_progress):
+        out[i] = result
+    return out
 
 
 def iter_tasks(fn: Callable[..., Any], tasks: Sequence[tuple], workers: int | None = 1,
