@@ -3,15 +3,16 @@
 Each run starts above the table with a perfect belief; at 4 s the true fingertip is moved
 (the filter is not told) to one of the paper's four places (the middle of the table in the
 air, and near three of its corners) or to a random place over or beside the table (uniform
-over the feasible workspace above the table top's height). The search must find the block
-within the time budget (120 s simulated, the rollout default). Every run is ``blindsearch
-rollout MODEL --controller gmr --start-region above --belief-init perfect --teleport-at 4
---teleport=P`` with its defaults (reflexes, 1000 particles, belief at 50 Hz); the paper's
-places run ``--runs`` each (one command, seed 1 + place index), the random places one run
-each (seed 100 + i). Reported per place: runs, goal found, the Wilson 95 % interval, the
-median time to the goal; over all runs the same, and every failure with its recorded
-cause (``failure``, ``lost_place``) and end point. The issue's bar: the goal found in at
-least 98 % of runs.
+over the feasible workspace above the table top's height). Places and random places are
+``blindsearch evaluate``'s (:mod:`blindsearch.evaluate.plan`, seed 0). The search must find
+the block within the time budget (120 s simulated, the rollout default). Every run is
+``blindsearch rollout MODEL --controller gmr --start-region above --belief-init perfect
+--teleport-at 4 --teleport=P`` with its defaults (reflexes, 1000 particles, belief at 50
+Hz); the paper's places run ``--runs`` each (one command, seed 1 + place index), the random
+places one run each (seed 100 + i). Reported per place: runs, goal found, the Wilson 95 %
+interval, the median time to the goal; over all runs the same, and every failure with its
+recorded cause (``failure``, ``lost_place``) and end point. The issue's bar: the goal found
+in at least 98 % of runs.
 
     python benchmarks/teleport_study.py [--model data/policy_model] [--runs 50] [--random 20]
         [--workers 2] [--out DIR] [--json]
@@ -28,16 +29,14 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
+from blindsearch.evaluate.plan import PAPER_PLACES, random_places
 from blindsearch.provenance import stamp
 from blindsearch.scene import Scene
 from blindsearch.stats import success_interval
 
 HERE = Path(__file__).resolve().parent
-PAPER_PLACES = {"middle, in the air": (0.0, 0.0, 0.15), "+x+y corner": (0.22, 0.32, 0.04),
-                "+x-y corner": (0.22, -0.32, 0.04), "-x-y corner": (-0.22, -0.32, 0.04)}
 
 
 def rollout(model: str, place, runs: int, seed: int, workers: int, out: Path) -> pd.DataFrame:
@@ -48,19 +47,6 @@ def rollout(model: str, place, runs: int, seed: int, workers: int, out: Path) ->
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
     subprocess.run(cmd, check=True, capture_output=True, env=env)
     return pd.read_parquet(out / "summary.parquet")
-
-
-def random_places(n: int, seed: int = 0) -> list[tuple[float, float, float]]:
-    scene = Scene.default()
-    rng = np.random.default_rng(seed)
-    ws = scene.workspace
-    out: list[tuple[float, float, float]] = []
-    while len(out) < n:
-        p = rng.uniform([ws.lo[0], ws.lo[1], scene.table_top + 0.01],
-                        [ws.hi[0], ws.hi[1], ws.hi[2] - 0.05])
-        if scene.feasible(p[None])[0] and not scene.goal_touched(p[None])[0]:
-            out.append(tuple(float(v) for v in p))
-    return out
 
 
 def main() -> None:
@@ -77,7 +63,7 @@ def main() -> None:
     for i, (name, p) in enumerate(PAPER_PLACES.items()):
         t = rollout(args.model, p, args.runs, 1 + i, args.workers, args.out / f"paper{i}")
         tables.append(t.assign(place=name))
-    rand = random_places(args.random)
+    rand = random_places(Scene.default(), args.random, 0)
     with ThreadPoolExecutor(max_workers=max(args.workers, 1)) as ex:
         futs = [ex.submit(rollout, args.model, p, 1, 100 + i, 1, args.out / f"random{i:02d}")
                 for i, p in enumerate(rand)]
