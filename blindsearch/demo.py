@@ -215,20 +215,14 @@ def _rollouts(tmp: Path, report: dict[str, Any], settings: DemoSettings, ref: Pa
     (what the rollout recordings animate), under ``tmp/rollouts/<name>``."""
     from blindsearch.control.controllers import NEEDS_MODEL
     from blindsearch.control.rollout import run_rollouts
-    from blindsearch.models import import_chambrier, save
 
     episode = {"n_particles": settings.particles, "time_budget": settings.time_budget,
                "belief_every": settings.belief_every}
     if settings.record_particles > 0:
         episode["record_particles"] = settings.record_particles
     jobs = [(c, c, tmp / "model") for c in DEMO_CONTROLLERS]
-    if ref is not None:
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            save(import_chambrier(ref), tmp / "reference_model")
-        jobs.append(("gmr-reference", "gmr", tmp / "reference_model"))
+    if ref is not None:  # the authors' folder as it is: run_rollouts imports it
+        jobs.append(("gmr-reference", "gmr", ref))
     dirs = []
     for name, controller, model_dir in jobs:
         reflexes = report["comparison"][name]["reflexes"]
@@ -261,40 +255,14 @@ def _record(tmp: Path, rollout_dirs: list[Path], max_particles: int) -> list[Pat
     return paths
 
 
-def format_report(report: dict[str, Any]) -> str:
-    """The demo's headline: the evaluation's comparison table, then the paired verdicts of
-    the learned policy against each other controller (each says "underpowered" where the
-    runs are too few to tell them apart), then the findings."""
-    from blindsearch.evaluate import headline_table
-
-    n = report["config"]["runs"]
-    lines = [f"Every controller from the same {n} starts uniform over the table "
-             f"({report['config']['arm']}):", "", headline_table(report), "",
-             "Paired (McNemar on success, Newcombe 95 % interval of the difference):"]
-    for p in report["pairs"]:
-        s = p["success"]
-        lo, hi = s["difference_ci"]
-        lines.append(f"  {p['a']} vs {p['b']}: {s['difference']:+.2f} ({lo:+.2f} to "
-                     f"{hi:+.2f}), p = {s['p_mcnemar']:.2g}: {s['verdict']}")
-    under = sum(p["success"]["verdict"] == "underpowered" for p in report["pairs"])
-    if under:
-        lines.append(f"  {under} of {len(report['pairs'])} comparisons are underpowered at "
-                     f"{n} runs: more runs (--runs, or blindsearch evaluate) to tell them "
-                     "apart.")
-    lines += ["", "Findings:"]
-    for f in report["findings"]:
-        mark = {True: "reproduced", False: "not reproduced", None: "not evaluated"}[
-            f["reproduced"]]
-        lines.append(f"  - {f['claim']}: {mark}")
-    return "\n".join(lines)
-
-
 def cmd_demo(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     report = run_demo(args.out, reference_model=args.reference_model, seed=args.seed,
                       quick=args.quick, workers=args.workers, arm=args.arm, runs=args.runs,
                       recordings=args.recordings)
-    print(format_report(report))
+    from blindsearch.evaluate.report import summary_text
+
+    print(summary_text(report))
     print(format_outputs(args.out, report["demo"]["recordings"], time.perf_counter() - t0))
     return 0
 

@@ -13,9 +13,9 @@ from blindsearch.demo import (
     DEMO_CONTROLLERS,
     DemoSettings,
     format_outputs,
-    format_report,
     run_demo,
 )
+from blindsearch.evaluate.report import summary_text
 from blindsearch.scene import Scene
 from blindsearch.viz.recording import read_summary
 
@@ -60,7 +60,7 @@ def test_demo_pipeline_tiny(tmp_path, rerun_cli, capfd):
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["settings"]["subjects"] == 2 and cfg["seed"] == 3
     assert cfg["policy_components"] >= 1
-    text = format_report(report)
+    text = summary_text(report)
     assert text.startswith("Every controller from the same 2 starts")
     assert all(f"| {c} |" in text for c in dirs)
     assert "underpowered" in text  # 2 runs tell nothing apart, and it says so

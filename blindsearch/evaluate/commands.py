@@ -102,17 +102,11 @@ def run_evaluate(args: argparse.Namespace) -> int:
     report = evaluate(args.model, args.out, config, reference_model=args.reference_model,
                       workers=args.workers, cluster=args.cluster, resume=args.resume,
                       demonstrations=args.demonstrations)
-    from blindsearch.evaluate.report import headline_table
+    from blindsearch.evaluate.report import summary_text
     from blindsearch.viz.evaluation_view import record_evaluation
 
     rrd = record_evaluation(args.out, f"{args.out}/evaluation.rrd")
-
-    print(headline_table(report))
-    print()
-    for f in report["findings"]:
-        mark = {True: "reproduced", False: "NOT reproduced", None: "not evaluated"}[
-            f["reproduced"]]
-        print(f"- {f['claim']}: {mark}")
+    print(summary_text(report))
     run = report["run"]
     print(f"\nwrote {args.out}/report.md, report.json and {rrd.name} ({run['runs']} runs, "
           f"{run['runs_this_time']} this time, {run['wall_s']:.0f} s)",

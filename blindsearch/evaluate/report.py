@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from blindsearch.evaluate.plan import PAPER_PLACES, EvaluationConfig
+from blindsearch.evaluate.runner import U_STEP, finite_or_none
 from blindsearch.outputs import atomic_path
 from blindsearch.stats import compare_paired, compare_success, success_interval
 
@@ -47,25 +48,16 @@ THESIS_UNIFORM = {"greedy": (1.54, 0.46), "gmr": (0.99, 0.14), "coastal": (1.13,
 each (de Chambrier 2016, chapter 3; ``reference/anchors.md``)."""
 
 
-def _num(v: Any) -> float | None:
-    if v is None:
-        return None
-    v = float(v)
-    return v if math.isfinite(v) else None
-
-
 def _stats(values: Sequence[float]) -> dict[str, float | None]:
     a = np.asarray([v for v in values if v is not None], dtype=float)
     if a.size == 0:
         return {"mean": None, "sd": None, "median": None}
-    return {"mean": _num(a.mean()), "sd": _num(a.std(ddof=1)) if a.size > 1 else None,
-            "median": _num(np.median(a))}
+    sd = finite_or_none(a.std(ddof=1)) if a.size > 1 else None
+    return {"mean": finite_or_none(a.mean()), "sd": sd, "median": finite_or_none(np.median(a))}
 
 
 def u_mean(rec: dict[str, Any], horizon: float = U_HORIZON) -> float | None:
     """U averaged over the first ``horizon`` seconds (held at its last value after the end)."""
-    from blindsearch.evaluate.runner import U_STEP
-
     u = [v for v in rec["u"] if v is not None]
     if not u:
         return None
@@ -114,8 +106,6 @@ def pair(a: list[dict[str, Any]], b: list[dict[str, Any]], name_a: str, name_b: 
 
 def u_over_time(recs: list[dict[str, Any]], horizon: float) -> dict[str, list]:
     """Median and quartiles of U at each second over the runs still running."""
-    from blindsearch.evaluate.runner import U_STEP
-
     n = int(round(horizon / U_STEP)) + 1
     t = [i * U_STEP for i in range(n)]
     med, q25, q75, count = [], [], [], []
@@ -128,6 +118,10 @@ def u_over_time(recs: list[dict[str, Any]], horizon: float) -> dict[str, list]:
         else:
             med.append(None), q25.append(None), q75.append(None)
     return {"t": t, "median": med, "q25": q25, "q75": q75, "n": count}
+
+
+FINDING_WORDS = {True: "reproduced", False: "not reproduced", None: "not evaluated"}
+"""How a finding's ``reproduced`` (True, False, None) reads."""
 
 
 def _finding(claim: str, reproduced: bool | None, evidence: str) -> dict[str, Any]:
@@ -279,9 +273,18 @@ def build_report(config: EvaluationConfig, records: list[dict[str, Any]],
 
 
 # ------------------------------------------------------------------------------ figures
-def _save(fig: Any, path: Path) -> Path:
+def _pyplot() -> Any:
+    """matplotlib's pyplot on the Agg backend (files only, no display)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def _save(fig: Any, path: Path) -> Path:
+    plt = _pyplot()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
@@ -290,10 +293,7 @@ def _save(fig: Any, path: Path) -> Path:
 
 def plot_distances(report: dict[str, Any], records: list[dict[str, Any]], path: Path) -> Path:
     """Figure 7 (left): each controller's distances to the goal, sorted."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for c in report["comparison"]:
@@ -313,10 +313,7 @@ def plot_distances(report: dict[str, Any], records: list[dict[str, Any]], path: 
 
 def plot_u(report: dict[str, Any], path: Path) -> Path:
     """Figure 7 (right): U over time, median and quartile band of the runs still running."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for c, u in report["u_over_time"].items():
@@ -339,10 +336,7 @@ def plot_trajectories(report: dict[str, Any], records: list[dict[str, Any]], sce
     """Figure 6: the learned policy's paths from each start region (top view; from the
     uniform starts when the evaluation ran no region starts), with the demonstrations from
     the same regions in the row above when given (``{region: [(T, 3) positions]}``)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
     from matplotlib.patches import Rectangle
 
     runs: dict[str, list[np.ndarray]] = {}
@@ -403,10 +397,7 @@ def demonstration_paths(dataset: str | Path, per_region: int = 10
 def plot_teleport(report: dict[str, Any], path: Path) -> Path:
     """The false-belief experiment: goal found and belief recovered per place, with the
     Wilson intervals."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     places = [p for p in report["teleport"] if p != "all"]
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
@@ -454,6 +445,29 @@ def headline_table(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def summary_text(report: dict[str, Any]) -> str:
+    """What ``evaluate`` and ``demo`` print: the comparison table, the paired success
+    verdicts (each says "underpowered" where the runs are too few to tell two controllers
+    apart, and the count of those is stated), then the findings."""
+    n = report["config"]["runs"]
+    lines = [f"Every controller from the same {n} starts uniform over the table "
+             f"({report['config']['arm']}):", "", headline_table(report), "",
+             "Paired (McNemar on success, Newcombe 95 % interval of the difference):"]
+    for p in report["pairs"]:
+        s = p["success"]
+        lo, hi = s["difference_ci"]
+        lines.append(f"  {p['a']} vs {p['b']}: {s['difference']:+.2f} ({lo:+.2f} to "
+                     f"{hi:+.2f}), p = {s['p_mcnemar']:.2g}: {s['verdict']}")
+    under = sum(p["success"]["verdict"] == "underpowered" for p in report["pairs"])
+    if under:
+        lines.append(f"  {under} of {len(report['pairs'])} comparisons are underpowered at "
+                     f"{n} runs: more runs (--runs) to tell them apart.")
+    lines += ["", "Findings:"]
+    for f in report["findings"]:
+        lines.append(f"  - {f['claim']}: {FINDING_WORDS[f['reproduced']]}")
+    return "\n".join(lines)
+
+
 def write_markdown(report: dict[str, Any], path: Path, figures: dict[str, str],
                    command: str) -> Path:
     """``report.md``: readable on its own, figures beside it."""
@@ -468,8 +482,8 @@ def write_markdown(report: dict[str, Any], path: Path, figures: dict[str, str],
             else "the paper's setting: reflexes for the learned controllers only") + ").",
          "", "## Findings", ""]
     for f in report["findings"]:
-        mark = {True: "reproduced", False: "**not reproduced**", None: "not evaluated"}[
-            f["reproduced"]]
+        mark = FINDING_WORDS[f["reproduced"]]
+        mark = f"**{mark}**" if f["reproduced"] is False else mark
         L.append(f"- {f['claim']}: {mark}. {f['evidence']}")
     L += ["", "## Comparison (experiment 2)", "", headline_table(report), "",
           "Distance and time: runs that reached the goal. Thesis: de Chambrier 2016, "
@@ -480,8 +494,8 @@ def write_markdown(report: dict[str, Any], path: Path, figures: dict[str, str],
         s, d, u = p["success"], p["distance"], p["u_mean"]
         L.append(f"| {p['a']} vs {p['b']} | {s['difference']:+.2f} ({s['difference_ci'][0]:+.2f}"
                  f" to {s['difference_ci'][1]:+.2f}) | {_p(s['p_mcnemar'])} | {s['verdict']} | "
-                 f"{_m(_num(d['median_difference']), '+.2f')} m ({_p(d['p_wilcoxon'])}, "
-                 f"{d['pairs']} pairs) | {_m(_num(u['median_difference']), '+.2f')} "
+                 f"{_m(finite_or_none(d['median_difference']), '+.2f')} m ({_p(d['p_wilcoxon'])}, "
+                 f"{d['pairs']} pairs) | {_m(finite_or_none(u['median_difference']), '+.2f')} "
                  f"({_p(u['p_wilcoxon'])}) |")
     if report["regions"]:
         names = list(report["comparison"])
