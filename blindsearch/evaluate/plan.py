@@ -141,31 +141,27 @@ class EvaluationConfig:
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def reflexes_for(controller: str, mode: str) -> list[str]:
-    """The reflexes a controller runs with under ``mode`` ("all" or "default")."""
-    from blindsearch.control.reflexes import reflex_names
-
-    return reflex_names(mode, controller)
-
-
 def configurations(config: EvaluationConfig) -> dict[str, dict[str, Any]]:
     """The comparison's configurations: ``{name: {"controller", "model", "reflexes"}}``;
     ``model`` is ``"model"`` (the evaluated one), ``"reference"`` or None."""
     from blindsearch.control.controllers import NEEDS_MODEL
+    from blindsearch.control.reflexes import reflex_names
 
     out = {}
     for c in config.controllers:
         out[c] = {"controller": c, "model": "model" if c in NEEDS_MODEL else None,
-                  "reflexes": reflexes_for(c, config.reflexes)}
+                  "reflexes": reflex_names(config.reflexes, c)}
     if config.reference:
         out["gmr-reference"] = {"controller": "gmr", "model": "reference",
-                                "reflexes": reflexes_for("gmr", config.reflexes)}
+                                "reflexes": reflex_names(config.reflexes, "gmr")}
     return out
 
 
 def ablations(config: EvaluationConfig) -> dict[str, dict[str, Any]]:
     """The learned controller with each of its reflexes off in turn, and with none."""
-    full = reflexes_for("gmr", "all")
+    from blindsearch.control.reflexes import reflex_names
+
+    full = reflex_names("all", "gmr")
     out = {f"gmr without {r}": {"controller": "gmr", "model": "model",
                                 "reflexes": [n for n in full if n != r]} for r in full}
     out["gmr without reflexes"] = {"controller": "gmr", "model": "model", "reflexes": []}

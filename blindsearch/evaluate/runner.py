@@ -40,8 +40,9 @@ def _policy(path: str | None) -> Any:
     return None if path is None else load_policy(path)
 
 
-def _finite(v: Any) -> Any:
-    """JSON has no NaN: None stands for 'no value'."""
+def finite_or_none(v: Any) -> float | None:
+    """``v`` as a float, or None when it is None or not finite (JSON has no NaN: None
+    stands for 'no value')."""
     if v is None:
         return None
     v = float(v)
@@ -72,12 +73,11 @@ def run_task(task: Task, shared: dict[str, Any]) -> dict[str, Any]:
                       n_particles=cfg["n_particles"], init=init,
                       time_budget=cfg["time_budget"], belief_every=cfg["belief_every"])
     s, traj = res.summary, res.trajectory
-    t = traj["t"].to_numpy()
-    grid = np.arange(0.0, float(t[-1]) + 1e-9, U_STEP) if len(t) else np.zeros(0)
-    u = np.interp(grid, t, traj["U"].to_numpy()) if len(t) else grid
-    pick = np.searchsorted(t, np.arange(0.0, float(t[-1]) + 1e-9, PATH_STEP)) if len(t) \
-        else np.zeros(0, int)
-    pick = np.unique(np.append(pick[pick < len(t)], len(t) - 1)) if len(t) else pick
+    t = traj["t"].to_numpy()  # never empty: an episode runs at least one period
+    u = np.interp(np.arange(0.0, t[-1] + 1e-9, U_STEP), t, traj["U"].to_numpy())
+    # the first period at or after each PATH_STEP (none past the end), and the last one
+    pick = np.searchsorted(t, np.arange(0.0, t[-1] + 1e-9, PATH_STEP))
+    pick = np.unique(np.append(pick[pick < len(t)], len(t) - 1))
     path = traj[["x", "y", "z"]].to_numpy()[pick]
     relocalised_after = None
     if s.get("teleported_at") is not None:
@@ -91,14 +91,14 @@ def run_task(task: Task, shared: dict[str, Any]) -> dict[str, Any]:
         "reflexes": list(task["reflexes"]), "start": [float(v) for v in s["start"]],
         "start_label": task["start_label"], "place": task.get("place"),
         "reached": bool(s["reached"]), "time": float(s["time"]),
-        "distance": float(s["path_length"]), "final_error": _finite(s["final_error"]),
-        "localised_at": _finite(s["localised_at"]), "failure": s["failure"],
+        "distance": float(s["path_length"]), "final_error": finite_or_none(s["final_error"]),
+        "localised_at": finite_or_none(s["localised_at"]), "failure": s["failure"],
         "lost_place": s["lost_place"], "end_place": s["end_place"],
         "end": [float(v) for v in s["end"]], "n_switches": int(s["n_switches"]),
         "reflex_starts": reflex_starts,
-        "teleported_at": _finite(s.get("teleported_at")),
+        "teleported_at": finite_or_none(s.get("teleported_at")),
         "recovered": s.get("recovered"), "relocalised_after": relocalised_after,
-        "u": [_finite(v) for v in u], "path": np.round(path, 4).tolist(),
+        "u": [finite_or_none(v) for v in u], "path": np.round(path, 4).tolist(),
         "wall_time": float(s["wall_time"]),
     }
 
