@@ -44,8 +44,8 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from blindsearch.belief import ROBOT_MOTION, BeliefTracker
 from blindsearch.control import make_arm, make_controller, run_episode
+from blindsearch.control.loop import ROBOT_SUMMARY_HOLD, make_tracker
 from blindsearch.control.rollout import load_policy
 from blindsearch.scene import Scene
 
@@ -73,13 +73,12 @@ CONTROL_RATE = 100.0
 UNIFORM_RATE = 0.1  # run_episode's default recovery particles per second
 
 
-def one_run(controller, scene, region, seed, n, belief_every, seconds, arm, gmm=None):
+def one_run(controller, scene, region, seed, n, belief_every, seconds, arm, gmm=None,
+            hold=ROBOT_SUMMARY_HOLD):
     rng = np.random.default_rng(seed)
     r_tr = np.random.default_rng(seed + 1000)
-    tracker = BeliefTracker(scene, n_particles=n, rng=r_tr, init=scene.start_region(region),
-                            motion=ROBOT_MOTION, dt=belief_every / CONTROL_RATE,
-                            uniform_fraction=min(0.5, UNIFORM_RATE * belief_every
-                                                 / CONTROL_RATE), gmm=gmm)
+    tracker = make_tracker(scene, n, r_tr, scene.start_region(region), belief_every,
+                           CONTROL_RATE, UNIFORM_RATE, gmm=gmm, summary_hold=hold)
     filt, belief, ctrl, phys = Stopwatch(), Stopwatch(), Stopwatch(), Stopwatch()
     # the filter's own steps inside the tracker; the rest of step() is the GMM
     tracker.filter.predict = filt.wrap(tracker.filter.predict)
@@ -96,7 +95,7 @@ def one_run(controller, scene, region, seed, n, belief_every, seconds, arm, gmm=
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     return {"sim": res.duration, "wall": wall, "cpu": cpu, "steps": res.summary["steps"],
             "physics": phys.t, "controller": ctrl.t, "filter": filt.t,
-            "gmm": belief.t - filt.t, "reached": res.reached}
+            "gmm": belief.t - filt.t, "reached": res.reached, "held": tracker.n_held}
 
 
 def profile(model, scene, args) -> None:
@@ -106,7 +105,8 @@ def profile(model, scene, args) -> None:
     c = make_controller("gmr" if model is not None else "greedy", model=model, scene=scene)
     with cProfile.Profile() as pr:
         r = one_run(c, scene, scene.start_regions[0].name, 0, args.particles,
-                    int(args.belief_every.split(",")[0]), args.seconds, args.arm, args.gmm)
+                    int(args.belief_every.split(",")[0]), args.seconds, args.arm, args.gmm,
+                    int(args.summary_hold.split(",")[0]))
     pr.dump_stats(args.profile)
     print(f"# profile of one run: {r['sim']:.1f} s simulated, {r['cpu']:.1f} CPU s "
           f"({r['steps']} periods)")
@@ -124,6 +124,9 @@ def main() -> None:
     ap.add_argument("--arm", default="wam")
     ap.add_argument("--belief-every", default="1,2,4")
     ap.add_argument("--controllers", default="gmr,greedy")
+    ap.add_argument("--summary-hold", default=f"0,{ROBOT_SUMMARY_HOLD}",
+                    help="belief steps that may hold the summary (comma list, interleaved "
+                         "run by run; default 0 and the loop's default)")
     ap.add_argument("--profile", default=None, metavar="OUT.prof")
     ap.add_argument("--gmm", type=json.loads, default=None, metavar="JSON",
                     help="belief-GMM settings (fit_belief_mixture keywords), e.g. "
@@ -141,10 +144,10 @@ def main() -> None:
           f"(K={getattr(model, 'n_components', '-')}), {args.seconds:g} s budget per run, "
           f"belief GMM {args.gmm or 'default'}")
     print(f"# load average at start: {_load()}")
-    print("| controller | belief rate | runs | sim s | wall s | CPU s | real-time x (wall) | "
-          "real-time x (CPU) | physics ms | controller ms | filter ms | belief GMM ms | "
-          "per period ms (CPU) | verdict (CPU >= 2x) | load avg |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| controller | belief rate | summary hold | runs | reached | held | sim s | wall s "
+          "| CPU s | real-time x (wall) | real-time x (CPU) | physics ms | controller ms | "
+          "filter ms | belief GMM ms | other ms | per period ms (CPU) | load avg |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     with threadpool_limits(1):
         # One short untimed episode first: the first WAM reset imports scipy.optimize for
         # its IK (about 1.5 s), which is start-up, not loop cost.
@@ -153,23 +156,32 @@ def main() -> None:
         for cname in args.controllers.split(","):
             if cname in ("gmr", "gmr-plain", "hybrid") and model is None:
                 continue
+            holds = [int(v) for v in args.summary_hold.split(",")]
             for be in (int(v) for v in args.belief_every.split(",")):
-                rows = []
+                rows: dict[int, list] = {h: [] for h in holds}
                 for i, region in enumerate(r.name for r in scene.start_regions):
                     for j in range(args.runs_per_region):
-                        c = make_controller(cname, model=model, scene=scene)
-                        rows.append(one_run(c, scene, region, 100 * i + j, args.particles,
-                                            be, args.seconds, args.arm, args.gmm))
-                tot = {k: sum(r[k] for r in rows) for k in rows[0] if k != "reached"}
-                per = 1000.0 / tot["steps"]
-                rtf = tot["sim"] / tot["cpu"]
-                print(f"| {cname} | {CONTROL_RATE / be:.0f} Hz | {len(rows)} | "
-                      f"{tot['sim']:.1f} | {tot['wall']:.1f} | {tot['cpu']:.1f} | "
-                      f"{tot['sim'] / tot['wall']:.2f}x | {rtf:.2f}x | "
-                      f"{tot['physics'] * per:.2f} | {tot['controller'] * per:.3f} | "
-                      f"{tot['filter'] * per:.2f} | {tot['gmm'] * per:.2f} | "
-                      f"{tot['cpu'] * per:.2f} | {'PASS' if rtf >= 2 else 'FAIL'} | "
-                      f"{_load()} |", flush=True)
+                        for h in holds:  # interleaved: the same load on each
+                            c = make_controller(cname, model=model, scene=scene)
+                            rows[h].append(one_run(c, scene, region, 100 * i + j,
+                                                   args.particles, be, args.seconds,
+                                                   args.arm, args.gmm, h))
+                for h in holds:
+                    _print_row(cname, be, h, rows[h])
+
+
+def _print_row(cname: str, be: int, hold: int, rows: list) -> None:
+    tot = {k: sum(r[k] for r in rows) for k in rows[0]}
+    per = 1000.0 / tot["steps"]
+    rtf = tot["sim"] / tot["cpu"]
+    other = tot["cpu"] - tot["physics"] - tot["controller"] - tot["filter"] - tot["gmm"]
+    print(f"| {cname} | {CONTROL_RATE / be:.0f} Hz | {hold} | {len(rows)} | {tot['reached']} "
+          f"| {tot['held'] / max(tot['steps'] / be, 1):.2f} | "
+          f"{tot['sim']:.1f} | {tot['wall']:.1f} | {tot['cpu']:.1f} | "
+          f"{tot['sim'] / tot['wall']:.2f}x | {rtf:.2f}x | "
+          f"{tot['physics'] * per:.2f} | {tot['controller'] * per:.3f} | "
+          f"{tot['filter'] * per:.2f} | {tot['gmm'] * per:.2f} | {other * per:.2f} | "
+          f"{tot['cpu'] * per:.2f} | {_load()} |", flush=True)
 
 
 def _load() -> str:

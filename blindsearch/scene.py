@@ -328,9 +328,14 @@ class Scene:
         return np.all((pts >= self.workspace.lo) & (pts <= self.workspace.hi), axis=-1)
 
     def feasible(self, points: np.ndarray) -> np.ndarray:
-        """(N,) bool: inside the workspace and not inside a solid box."""
+        """(N,) bool: inside the workspace and not inside a solid box (on its surface is
+        feasible: ``signed_distance >= 0``)."""
         pts = np.atleast_2d(np.asarray(points, dtype=float))
-        return self.in_workspace(pts) & (self.signed_distance(pts) >= 0.0)
+        ok = self.in_workspace(pts)
+        for b in self.boxes:
+            # strictly inside a box: every inward distance positive (signed distance < 0)
+            ok &= ~np.all(b.inward(pts) > 0.0, axis=-1)
+        return ok
 
     def goal_touched(self, points: np.ndarray) -> np.ndarray:
         """(N,) bool: within contact distance of the goal block."""
@@ -343,13 +348,20 @@ class Scene:
         The same function gives the real sensation of a tracked hand and the virtual
         sensation of particles. See the module docstring for the model.
         """
+        return self.sensation_feasible(points)[0]
+
+    def sensation_feasible(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`sensation` and :meth:`feasible` at ``points`` together (one pass over
+        the boxes: what a filter's likelihood needs at every step)."""
         pts = np.atleast_2d(np.asarray(points, dtype=float))
         if pts.shape[-1] != 3:
             raise ValueError(f"points must have shape (N, 3), got {pts.shape}")
         best_d = None
         best_b = None
+        ok = self.in_workspace(pts)
         for b in self.boxes:
             s = b.inward(pts)
+            ok &= ~np.all(s > 0.0, axis=-1)
             d = np.linalg.norm(np.minimum(s, 0.0), axis=-1)
             near = _sigmoid((self.feature_radius - s) / self.feature_width)
             if best_d is None:
@@ -365,7 +377,7 @@ class Scene:
         out[:, EDGE] = contact * (bs[:, 1] - bs[:, 2])
         out[:, SURFACE] = contact * (1.0 - bs[:, 1])
         out[:, AIR] = 1.0 - contact
-        return out
+        return out, ok
 
     def feature_points(self) -> dict[str, np.ndarray]:
         """Geometry of the table's features, for plots and viewers.

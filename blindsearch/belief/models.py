@@ -88,8 +88,9 @@ class TouchModel:
         """(N,) log-likelihoods; ``-inf`` at infeasible points."""
         pts = np.atleast_2d(points)
         mr = np.asarray(sensation, dtype=float).reshape(4)
-        ll = np.log(touch_likelihood(mr, self.scene.sensation(pts), self.floor))
-        ll[~self.scene.feasible(pts)] = -np.inf
+        virtual, ok = self.scene.sensation_feasible(pts)
+        ll = np.log(touch_likelihood(mr, virtual, self.floor))
+        ll[~ok] = -np.inf
         return ll
 
     def loglik_between(self, real: np.ndarray, virtual: np.ndarray) -> np.ndarray:

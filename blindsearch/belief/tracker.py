@@ -110,6 +110,20 @@ class BeliefTracker:
         a reference, not the loop's filter.
     cell : float
         The grid filter's cell size (m), default 0.005.
+    summary_hold : int
+        At most this many consecutive steps may *hold* the belief GMM instead of refitting
+        it (default 0: refit every step, the exact summary). A held step moves the last
+        fit's components by the step's displacement (as the particles moved) and keeps
+        their weights, covariances and U; it is taken only while the particle set has not
+        changed materially since that fit: the filter neither resampled, reinitialised
+        nor regenerated, the felt feature (the sensation's largest entry) is the same, and
+        the particle weights are within ``hold_tv`` of the fit's in total variation. The
+        refit (mean-shift + EM + entropy) is 55-75 % of a closed-loop period; the robot's
+        tracker (:func:`blindsearch.control.loop.make_tracker`) holds up to 4 steps
+        (docs/belief.md, "Holding the summary", has what it changes).
+    hold_tv : float
+        The total-variation distance between the current weights and the last fit's above
+        which a step refits (default 0.02: 2 % of the mass has moved between particles).
     **filter_params
         Passed to :class:`ParticleFilter` (``likelihood_floor``, ``resample_threshold``,
         ``resampler``, ``kernel``, ``jitter_cap``, ``n_moves``, ``uniform_fraction``,
@@ -124,7 +138,8 @@ class BeliefTracker:
                  bandwidth: float = DEFAULT_BANDWIDTH,
                  covariance_floor: float = DEFAULT_COVARIANCE_FLOOR,
                  n_em_iter: int | None = None, n_seeds: int = 32, gmm: dict[str, Any] | None = None,
-                 filter: str = "particles", cell: float = 0.005, **filter_params: Any):
+                 filter: str = "particles", cell: float = 0.005, summary_hold: int = 0,
+                 hold_tv: float = 0.02, **filter_params: Any):
         unknown = set(filter_params) - set(_FILTER_KEYS)
         if unknown:
             raise TypeError(f"unknown BeliefTracker parameters: {sorted(unknown)}")
@@ -139,6 +154,15 @@ class BeliefTracker:
         self.n_em_iter = None if n_em_iter is None else int(n_em_iter)
         self.n_seeds = int(n_seeds)
         self.gmm = dict(gmm or {})
+        if int(summary_hold) < 0 or not (np.isfinite(hold_tv) and hold_tv >= 0):
+            raise ValueError(f"summary_hold must be >= 0 and hold_tv finite and >= 0, got "
+                             f"{summary_hold}, {hold_tv}")
+        self.summary_hold = int(summary_hold)
+        self.hold_tv = float(hold_tv)
+        self.n_held = 0  # steps that held the summary, over the tracker's life
+        self._held = 0  # consecutive held steps since the last fit
+        self._fit_w: np.ndarray | None = None  # the weights and felt feature of the last fit
+        self._fit_feature = -1
         if filter == "grid":
             from blindsearch.belief.grid import GridFilter
 
@@ -173,7 +197,8 @@ class BeliefTracker:
     def reset(self, init: Box | StartRegion | np.ndarray | None = None) -> BeliefSummary:
         """Start again from ``init``; returns the new summary."""
         self.filter.reset(init)
-        self._summary = None
+        self._summary = self._fit_w = None
+        self._held = 0
         self._summary = self._summarise()
         return self._summary
 
@@ -191,8 +216,42 @@ class BeliefTracker:
             noise_std = self.motion.noise_std(d, self.dt)
         self.filter.predict(d, noise_std)
         self.filter.update(sensation)
-        self._summary = self._summarise(d)
+        feature = int(np.argmax(np.asarray(sensation, dtype=float)))
+        if self._can_hold(feature):
+            self._summary = self._hold(d)
+        else:
+            self._summary = self._summarise(d)
+            self._fit_w = None if self.summary_hold == 0 else self.filter.weights.copy()
+            self._fit_feature = feature
+            self._held = 0
         return self._summary
+
+    def _can_hold(self, feature: int) -> bool:
+        """Whether this step may hold the last fit (see ``summary_hold``)."""
+        pf = self.filter
+        if (self._fit_w is None or self._held >= self.summary_hold
+                or feature != self._fit_feature or pf.resampled or pf.reinit
+                or getattr(pf, "regenerated", False)):
+            return False
+        w = pf.weights
+        return len(w) == len(self._fit_w) and 0.5 * float(np.abs(w - self._fit_w).sum()) \
+            <= self.hold_tv
+
+    def _hold(self, displacement: np.ndarray) -> BeliefSummary:
+        """The last summary moved by ``displacement``, as the particles were."""
+        s = self._summary
+        assert s is not None
+        self._held += 1
+        self.n_held += 1
+        mu = s.means + displacement
+        k = s.n_modes
+        w = s.weights[:k]
+        self.filter.set_clusters(w / w.sum(), mu[:k], s.covariances[:k])
+        return BeliefSummary(
+            x_hat=mu[0].copy(), U=s.U, H_lower=s.H_lower, H_upper=s.H_upper,
+            sigma_max=s.sigma_max, n_modes=k, ess=float(self.filter.ess_observed),
+            resampled=False, reinit=False, weights=s.weights, means=mu,
+            covariances=s.covariances)
 
     def _summarise(self, displacement: np.ndarray | None = None) -> BeliefSummary:
         pf = self.filter

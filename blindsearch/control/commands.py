@@ -141,6 +141,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="simulated seconds per run (default 120)")
     p.add_argument("--belief-every", type=int, default=2,
                    help="belief update every N control periods (default 2: 50 Hz)")
+    p.add_argument("--summary-hold", type=int, default=None, metavar="K",
+                   help="belief steps that may hold the belief GMM between refits while "
+                        "the particles have not changed materially (default 4; 0 refits "
+                        "at every step)")
     p.add_argument("--kp", type=float, default=0.5, help="speed gain (1/s, default 0.5)")
     p.add_argument("--beta-min", type=float, default=0.01, help="min speed (m/s, 0.01)")
     p.add_argument("--beta-max", type=float, default=0.05, help="max speed (m/s, 0.05)")
@@ -199,8 +203,15 @@ def cmd_rollout(args: argparse.Namespace) -> int:
     episode = {"n_particles": args.particles, "time_budget": args.time_budget,
                "belief_every": args.belief_every, "init": args.belief_init,
                "record_particles": args.record_particles}
+    if args.summary_hold is not None and args.summary_hold < 0:
+        raise BadInput("--summary-hold must be >= 0")
+    tracker_params: dict = {}
     if args.filter != "particles":
-        episode["tracker_params"] = {"filter": args.filter}
+        tracker_params["filter"] = args.filter
+    if args.summary_hold is not None:
+        tracker_params["summary_hold"] = args.summary_hold
+    if tracker_params:
+        episode["tracker_params"] = tracker_params
     table = run_rollouts(str(args.model) if args.model is not None else None,
                          args.controller, args.runs, args.out, scene=scene,
                          start_region=args.start_region, start=args.start, teleport=teleport,

@@ -107,16 +107,24 @@ def resolve_init(init: Any, start: np.ndarray, region: StartRegion | None, n: in
     return np.asarray(init, dtype=float)
 
 
+ROBOT_SUMMARY_HOLD = 4
+"""Belief steps the robot's tracker may hold its belief GMM between refits while the
+particle set has not changed materially (``BeliefTracker(summary_hold=...)``; 0 refits at
+every step). docs/belief.md, "Holding the summary", has what it costs and changes."""
+
+
 def make_tracker(scene: Scene, n_particles: int, rng: np.random.Generator, init: Any,
                  belief_every: int = 2, control_rate: float = 100.0,
                  uniform_rate: float | None = 0.1, **params: Any) -> BeliefTracker:
     """The robot's belief tracker: the robot motion model (its odometry, J(q) q̇, is
-    precise) with the belief step's real duration for its diffusion term, and
-    ``uniform_rate`` recovery particles per second (see :func:`run_episode`), unless
-    ``params`` say otherwise."""
+    precise) with the belief step's real duration for its diffusion term,
+    ``uniform_rate`` recovery particles per second (see :func:`run_episode`) and the
+    summary held for up to :data:`ROBOT_SUMMARY_HOLD` steps, unless ``params`` say
+    otherwise."""
     from blindsearch.belief import ROBOT_MOTION
 
-    tp = {"motion": ROBOT_MOTION, "dt": belief_every / control_rate, **params}
+    tp = {"motion": ROBOT_MOTION, "dt": belief_every / control_rate,
+          "summary_hold": ROBOT_SUMMARY_HOLD, **params}
     if uniform_rate is not None and "uniform_fraction" not in tp:
         tp["uniform_fraction"] = min(0.5, uniform_rate * belief_every / control_rate)
     return BeliefTracker(scene, n_particles=n_particles, rng=rng, init=init, **tp)

@@ -73,6 +73,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--belief-every", type=int, default=d["belief_every"].default,
                    metavar="K", help="belief update every K control periods (default "
                                      "%(default)s: 50 Hz)")
+    p.add_argument("--summary-hold", type=int, default=d["summary_hold"].default,
+                   metavar="K", help="belief steps that may hold the belief GMM between "
+                                     "refits while the particles have not changed "
+                                     "materially (default %(default)s; 0 refits at every "
+                                     "step)")
     p.add_argument("--seed", type=int, default=0, help="root of every random choice")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--workers", "-j", type=int, default=None, metavar="W",
@@ -98,7 +103,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         random_places=args.random_places, teleport_at=args.teleport_at,
         reflexes=args.reflexes, reference=args.reference_model is not None, arm=args.arm,
         seed=args.seed, time_budget=args.time_budget, n_particles=args.particles,
-        belief_every=args.belief_every)
+        belief_every=args.belief_every, summary_hold=args.summary_hold)
     report = evaluate(args.model, args.out, config, reference_model=args.reference_model,
                       workers=args.workers, cluster=args.cluster, resume=args.resume,
                       demonstrations=args.demonstrations)

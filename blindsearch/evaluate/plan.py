@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from blindsearch.control.loop import ROBOT_SUMMARY_HOLD
 from blindsearch.errors import BadInput
 from blindsearch.scene import Scene
 
@@ -83,6 +84,7 @@ class EvaluationConfig:
     time_budget: float = 120.0
     n_particles: int = 1000
     belief_every: int = 2
+    summary_hold: int = ROBOT_SUMMARY_HOLD
     scene: dict[str, Any] = field(default_factory=lambda: Scene.default().to_dict())
 
     def __post_init__(self) -> None:
@@ -123,6 +125,9 @@ class EvaluationConfig:
         if self.n_particles < 10:
             raise BadInput(f"must be at least 10, got {self.n_particles}",
                            where="option --particles")
+        if not isinstance(self.summary_hold, int) or self.summary_hold < 0:
+            raise BadInput(f"must be a whole number >= 0, got {self.summary_hold!r}",
+                           where="option --summary-hold")
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -133,6 +138,7 @@ class EvaluationConfig:
     def from_dict(cls, d: dict[str, Any]) -> EvaluationConfig:
         d = dict(d)
         d["controllers"] = tuple(d["controllers"])
+        d.setdefault("summary_hold", 0)  # plans written before the hold refit every step
         return cls(**d)
 
     def digest(self) -> str:

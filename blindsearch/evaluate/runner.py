@@ -71,7 +71,8 @@ def run_task(task: Task, shared: dict[str, Any]) -> dict[str, Any]:
     res = run_episode(ctrl, scene, np.asarray(task["start"], dtype=float),
                       np.random.default_rng(seed), teleport=teleport, arm=cfg["arm"],
                       n_particles=cfg["n_particles"], init=init,
-                      time_budget=cfg["time_budget"], belief_every=cfg["belief_every"])
+                      time_budget=cfg["time_budget"], belief_every=cfg["belief_every"],
+                      tracker_params={"summary_hold": cfg.get("summary_hold", 0)})
     s, traj = res.summary, res.trajectory
     t = traj["t"].to_numpy()  # never empty: an episode runs at least one period
     u = np.interp(np.arange(0.0, t[-1] + 1e-9, U_STEP), t, traj["U"].to_numpy())
