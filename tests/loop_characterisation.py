@@ -19,19 +19,20 @@ MODEL = Path(__file__).resolve().parents[1] / "data" / "policy_model"
 
 #: name -> run: controller, arm, start (region or point), seed, time budget (s), and optional
 #: initial belief and teleport (``Teleport`` keywords). Chosen from a survey of seeds 0-3 of
-#: every region with the learned model so that together they exercise every reflex:
-#: blocked (wam left 2), the wall lift (wam left 2), the air descent and the return (the
-#: point runs), and the paper's false-belief experiment (a teleport once localised, the
-#: recovery particles, the reflexes after it). Re-chosen on 3e4927d (seeds 0-2 of every
-#: region on the WAM), whose belief no longer took wam left 1 to the arm's reach.
+#: every region on both arms with the learned model so that together they exercise every
+#: reflex: blocked, the lifts and the wall lift (wam left 0), the air descent and the
+#: return (point front 1), and the paper's false-belief experiment (a teleport once
+#: localised, the recovery particles, the reflexes after it). Re-chosen on 3f928d9 (the
+#: robot's tracker holding its summary), whose trajectories no longer took the earlier
+#: choices (point left 1, wam left 2) to the blocked and lift reflexes.
 SCENARIOS: dict[str, dict] = {
-    "gmr-point-left-1": {"controller": "gmr", "arm": "point", "start": "left", "seed": 1,
-                         "budget": 30.0},
+    "gmr-point-front-1": {"controller": "gmr", "arm": "point", "start": "front", "seed": 1,
+                          "budget": 30.0},
     "gmr-point-teleport": {"controller": "gmr", "arm": "point", "start": [-0.2, 0.25, 0.05],
                            "seed": 0, "budget": 15.0, "init": "perfect",
                            "teleport": {"target": (-0.15, -0.25, 0.10), "below": 0.01,
                                         "min_time": 1.0}},
-    "gmr-wam-left-2": {"controller": "gmr", "arm": "wam", "start": "left", "seed": 2,
+    "gmr-wam-left-0": {"controller": "gmr", "arm": "wam", "start": "left", "seed": 0,
                        "budget": 20.0},
 }
 

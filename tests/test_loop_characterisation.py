@@ -22,11 +22,13 @@ import loop_characterisation as lc
 import numpy as np
 import pytest
 
-PINNED = "3e4927d"
-"""The belief's regeneration from the motion history (#16) and the policy model refitted
-with it: a deliberate change of every closed-loop trajectory. Before it, 85e91b6 (the last
-commit before the reflex layer, GMRController's guards and the old run_episode), which the
-reflex layer and the loop's decomposition matched bit for bit."""
+PINNED = "3f928d9"
+"""The robot's tracker holding its belief summary between refits (#20): a deliberate change
+of every closed-loop trajectory (measured: the closed-loop rates within their intervals).
+Before it, 3e4927d (the belief's regeneration from the motion history, #16, and the policy
+model refitted with it), and before that 85e91b6 (the last commit before the reflex layer,
+GMRController's guards and the old run_episode), which the reflex layer and the loop's
+decomposition matched bit for bit."""
 
 REPO = Path(__file__).resolve().parents[1]
 
