@@ -31,7 +31,8 @@ class _FixedU:
         return self.u
 
 
-def main() -> None:
+def measure() -> dict:
+    """Both resamplers at N = 1000 and 5000: microseconds a call, ratio, same ancestors."""
     out = {"loadavg_before": os.getloadavg(), "cases": []}
     with threadpool_limits(1):
         for n in (1000, 5000):
@@ -54,7 +55,11 @@ def main() -> None:
                                  "filterpy_us": round(t_ref * 1e6, 1),
                                  "speedup": round(t_ref / t_ours, 1), "same_ancestors": same})
     out["loadavg_after"] = os.getloadavg()
-    print(json.dumps(out, indent=1))
+    return out
+
+
+def main() -> None:
+    print(json.dumps(measure(), indent=1))
 
 
 if __name__ == "__main__":

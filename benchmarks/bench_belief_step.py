@@ -93,20 +93,16 @@ def _timed(fn, snap: BeliefTracker, reps: int):
     return float(np.median(walls)), float(np.median(cpus)), out
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--reps", type=int, default=20, help="repetitions of our step")
-    ap.add_argument("--ref-reps", type=int, default=2, help="repetitions of each reference")
-    ap.add_argument("--gmm", default="{}",
-                    help='JSON: belief-GMM settings for ours, e.g. \'{"kernel": "gaussian"}\'')
-    args = ap.parse_args()
+def measure(reps: int = 20, ref_reps: int = 2, gmm: str = "{}") -> dict:
+    """The five phases: our step, the two references, their agreement, and the floor (one
+    likelihood evaluation over the same particles, the least work a step can do)."""
     scene = Scene.default()
     path = _path()
     sens = scene.sensation(path)
-    out = {"loadavg_before": os.getloadavg(), "particles": 1000, "gmm": args.gmm, "phases": []}
+    out = {"loadavg_before": os.getloadavg(), "particles": 1000, "gmm": gmm, "phases": []}
     with threadpool_limits(1):
         tr = BeliefTracker(scene, 1000, np.random.default_rng(0),
-                           init=scene.start_region("above"), gmm=json.loads(args.gmm))
+                           init=scene.start_region("above"), gmm=json.loads(gmm))
         snaps = {}
         for i in range(1, len(path)):
             for name, k in PHASES.items():
@@ -117,14 +113,18 @@ def main() -> None:
         radius = float(np.sqrt(7.0)) * bw
         for name, (snap, i) in snaps.items():
             d, z = path[i] - path[i - 1], sens[i]
-            t_ours, c_ours, s = _timed(lambda a, d=d, z=z: a.step(d, z), snap, args.reps)
+            t_ours, c_ours, s = _timed(lambda a, d=d, z=z: a.step(d, z), snap, reps)
+            x_now = snap.particles.copy()
+            _, c_floor, _ = _timed(lambda a, x=x_now, z=z: a.filter.model.loglik(x, z), snap,
+                                   reps)
             row = {"phase": name, "step": i, "ours_ms": round(1e3 * t_ours, 2),
                    "ours_cpu_ms": round(1e3 * c_ours, 2), "modes_ours": int(s.n_modes),
-                   "U": round(s.U, 3)}
+                   "U": round(s.U, 3), "floor_cpu_ms": round(1e3 * c_floor, 3),
+                   "vs_floor": round(c_ours / max(c_floor, 1e-9), 1)}
             for label, bins in (("all_seeds", False), ("bin_seeding", True)):
                 t_ref, c_ref, (w_ref, mu_ref, u_ref, x_ref) = _timed(
                     lambda a, d=d, z=z, bins=bins: reference_step(
-                        a, d, z, radius, tr.covariance_floor, bins), snap, args.ref_reps)
+                        a, d, z, radius, tr.covariance_floor, bins), snap, ref_reps)
                 heavy = mu_ref[w_ref >= 0.05]
                 modes = s.means[:s.n_modes]
                 dist = [float(np.min(np.linalg.norm(modes - m, axis=1))) for m in heavy]
@@ -159,7 +159,17 @@ def main() -> None:
             out["phases"].append(row)
     out["half_bandwidth_cm"] = 100 * bw / 2
     out["loadavg_after"] = os.getloadavg()
-    print(json.dumps(out, indent=1))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--reps", type=int, default=20, help="repetitions of our step")
+    ap.add_argument("--ref-reps", type=int, default=2, help="repetitions of each reference")
+    ap.add_argument("--gmm", default="{}",
+                    help='JSON: belief-GMM settings for ours, e.g. \'{"kernel": "gaussian"}\'')
+    args = ap.parse_args()
+    print(json.dumps(measure(args.reps, args.ref_reps, args.gmm), indent=1))
 
 
 if __name__ == "__main__":

@@ -62,7 +62,7 @@ def loadavg() -> str:
     return " ".join(f"{v:.2f}" for v in os.getloadavg())
 
 
-def bench_single(model: PolicyModel, label: str) -> None:
+def bench_single(model: PolicyModel, label: str) -> dict:
     import gmr
 
     rng = np.random.default_rng(1)
@@ -122,9 +122,11 @@ def bench_single(model: PolicyModel, label: str) -> None:
     print(f"(acceptance: direction-consistent <= 50 us, smooth belief: wall "
           f"{'PASS' if t_dc[0] <= 50e-6 else 'FAIL'}, CPU "
           f"{'PASS' if t_dc[1] <= 50e-6 else 'FAIL'}; load average after {loadavg()})\n")
+    return {"dc_wall_us": t_dc[0] * 1e6, "dc_cpu_us": t_dc[1] * 1e6,
+            "gmr_wall_us": t_gmr[0] * 1e6, "model": label}
 
 
-def bench_batch(model: PolicyModel, label: str, n: int = 100_000) -> None:
+def bench_batch(model: PolicyModel, label: str, n: int = 100_000) -> dict:
     import gmr
 
     rng = np.random.default_rng(3)
@@ -154,9 +156,11 @@ def bench_batch(model: PolicyModel, label: str, n: int = 100_000) -> None:
     print(f"ratio {ratio:.1f}x; max |difference| {diff:.2e} (max |value| {scale:.2e}) "
           f"(acceptance: >= 3x with equal results: "
           f"{'PASS' if ratio >= 3 and diff <= 1e-9 * max(scale, 1) else 'FAIL'})\n")
+    return {"ours_s": best_ours, "gmr_s": best_gmr, "ratio": ratio, "queries": n,
+            "equal": bool(diff <= 1e-9 * max(scale, 1)), "max_diff": diff}
 
 
-def bench_fit(n: int, k_max: int, workers: int, patience: int) -> None:
+def bench_fit(n: int, k_max: int, workers: int, patience: int) -> dict:
     from blindsearch.models import fit_policy
     from blindsearch.models.testing import synthetic_triples
 
@@ -185,6 +189,9 @@ def bench_fit(n: int, k_max: int, workers: int, patience: int) -> None:
     print(f"| total | {wall:.1f} (CPU of this process {main_cpu:.1f} s) |")
     print(f"(acceptance: <= 120 s wall on 2 cores: {'PASS' if wall <= 120 else 'FAIL'} "
           f"at this load)\n")
+    return {"wall_s": wall, "triples": n, "k_max": k_max, "workers": workers,
+            "total_k": report.total_k, "sweep_s": s["sweep"], "sweep_em_cpu_s": s["sweep_cpu"],
+            "restarts_s": s["restarts"], "final_em_s": s["final_em"]}
 
 
 def main() -> None:

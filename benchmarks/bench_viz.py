@@ -116,24 +116,20 @@ def rowwise(data, out: Path) -> None:
     rec.disconnect()
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--steps", type=int, default=2000)
-    ap.add_argument("--particles", type=int, default=1000)
-    ap.add_argument("--components", type=int, default=80)
-    ap.add_argument("--repeat", type=int, default=3)
-    args = ap.parse_args()
+def measure(steps: int = 2000, particles: int = 1000, components: int = 80, repeat: int = 3
+            ) -> dict:
+    """Seconds of each repeat for ours and the peer, the decimated variants, file sizes."""
     from blindsearch.scene import Scene
     from blindsearch.viz.rollout_view import read_rollouts, record_rollout, rollout_data
 
     rng = np.random.default_rng(0)
     with threadpool_limits(1), tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        root, model = make_rollout(tmp / "roll", args.steps, args.particles, args.components, rng)
+        root, model = make_rollout(tmp / "roll", steps, particles, components, rng)
         # Warm-up (imports, MuJoCo model build) so that neither side pays it.
         record_rollout(root, tmp / "warm.rrd", model=model)
         ours, peer, dec = [], [], {}
-        for _ in range(args.repeat):
+        for _ in range(repeat):
             t0 = time.perf_counter()
             record_rollout(root, tmp / "ours.rrd", model=model)
             ours.append(time.perf_counter() - t0)
@@ -151,6 +147,20 @@ def main() -> None:
             dec[name] = (time.perf_counter() - t0, (tmp / "dec.rrd").stat().st_size)
         size = (tmp / "ours.rrd").stat().st_size
         psize = (tmp / "peer.rrd").stat().st_size
+    return {"ours": ours, "peer": peer, "decimated": dec, "size": size, "peer_size": psize,
+            "ours_s": min(ours), "peer_s": min(peer), "size_mb": size / 1e6, "repeat": repeat}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--particles", type=int, default=1000)
+    ap.add_argument("--components", type=int, default=80)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    r = measure(args.steps, args.particles, args.components, args.repeat)
+    ours, peer, dec, size, psize = r["ours"], r["peer"], r["decimated"], r["size"], \
+        r["peer_size"]
     o, p = min(ours), min(peer)
     print(f"rollout recording: {args.steps} steps x {args.particles} particles, "
           f"K = {args.components} modes, WAM arm (9 bodies)")

@@ -72,11 +72,9 @@ def rate(fn, n: int) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=5000)
-    ap.add_argument("--periods", type=int, default=500)
-    args = ap.parse_args()
+def measure(steps: int = 5000, periods: int = 500) -> dict:
+    """Steps a second of raw ``mj_step``, ours and the naive law; control periods a second
+    of ``WamArm.command`` in free space and sliding on the table."""
     threadpool_limits(1)
     scene = Scene.default()
     arm = WamArm(scene)
@@ -100,15 +98,26 @@ def main() -> None:
     for name, fn in (("physics", physics), ("ours", ours), ("naive", naive)):
         arm.reset([0.0, -0.1, 0.1], q=HOME_Q)
         fn()  # warm
-        results[name] = rate(fn, args.steps)
+        results[name] = rate(fn, steps)
     arm.reset([0.0, -0.15, 0.1])
-    free = rate(lambda: arm.command(v), args.periods)
+    free = rate(lambda: arm.command(v), periods)
     arm.reset([0.0, -0.15, scene.table_top + 0.02])
     for _ in range(50):
         arm.command([0.0, 0.0, -0.05])
-    slide = rate(lambda: arm.command([0.0, 0.05, -0.02]), args.periods)
-    period = 1.0 / arm.control_rate
-    print(f"MuJoCo {mujoco.__version__}, {arm.n_substeps} substeps per control period, "
+    slide = rate(lambda: arm.command([0.0, 0.05, -0.02]), periods)
+    return {**results, "command_free": free, "command_sliding": slide,
+            "period_s": 1.0 / arm.control_rate, "substeps": arm.n_substeps,
+            "mujoco": mujoco.__version__}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=5000)
+    ap.add_argument("--periods", type=int, default=500)
+    args = ap.parse_args()
+    r = measure(args.steps, args.periods)
+    results, free, slide, period = r, r["command_free"], r["command_sliding"], r["period_s"]
+    print(f"MuJoCo {r['mujoco']}, {r['substeps']} substeps per control period, "
           f"{args.steps} steps / {args.periods} periods, BLAS 1 thread")
     print("| measure | rate | per unit |")
     print("| --- | --- | --- |")

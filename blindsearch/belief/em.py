@@ -10,7 +10,7 @@ and inverted by the adjugate on whole rows (:func:`_coef6`), a dozen array opera
 any K. The M-step matches scikit-learn's (``reg_covar`` added to the diagonal), so with
 integer weights it reproduces ``GaussianMixture`` fitted on the replicated data.
 
-Speed (benchmarks/RESULTS.md, section 1e): the particles run along the arrays' fast axis
+Speed (benchmarks/RESULTS.md at e6f6009, section 1e): the particles run along the arrays' fast axis
 (the log-sum-exp's reductions over the components are then vectorised: a max over the
 short rows of an (N, K) array cost more than the ``exp``), and the exponent is clipped at
 -80 before the ``exp``: far particles sit hundreds to thousands of nats below a tight

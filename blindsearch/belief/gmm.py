@@ -61,7 +61,7 @@ reference of benchmarks/bench_belief_step.py), at 1/150 to 1/1100 of its cost:
   than the filter can resolve; it also bounds U below), and drops components lighter
   than ``min_weight``.
 
-Why the flat kernel is the default (benchmarks/RESULTS.md, sections 1d-1f;
+Why the flat kernel is the default (benchmarks/RESULTS.md at e6f6009, sections 1d-1f;
 docs/belief.md): it meets the agreement tolerances with the reference wherever the
 reference reproduces itself (22 of 23 snapshots; the Gaussian summary 11 of 29); it costs
 the closed loop about what the Gaussian summary does (1.08x a control period); it recovers

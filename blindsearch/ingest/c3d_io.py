@@ -3,8 +3,8 @@
 Read with the ``c3d`` package (py-c3d: pure Python on numpy; reads and writes). Chosen over
 ``ezc3d``: on 100 randomly damaged files (truncated, or with a few bytes overwritten)
 ``c3d`` read or raised on every one, where ``ezc3d`` 1.7.2 hung on 6 and crashed the
-interpreter on 8; neither can be turned into a clean error (``benchmarks/RESULTS.md``,
-"C3D readers").
+interpreter on 8; neither can be turned into a clean error (``benchmarks/RESULTS.md``
+at e6f6009, "C3D readers").
 
 What is read:
 

@@ -1,0 +1,1 @@
+"""blindsearch's benchmarks: ``python -m benchmarks`` (see :mod:`benchmarks.suite`)."""

@@ -1,0 +1,74 @@
+"""The benchmark command's bookkeeping (``python -m benchmarks``): every bar has a group
+and a row, verdicts follow the bar's direction, the table renders from the results file.
+No benchmark is run here (speed lives in benchmarks/, never in tests)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+suite = pytest.importorskip("benchmarks.suite")
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_every_bar_belongs_to_one_group_or_is_manual():
+    owned = [b for g in suite.GROUPS for b in suite.bars_of(g)]
+    assert len(owned) == len(set(owned))
+    assert set(owned) | suite.MANUAL == set(suite.BARS)
+    assert not set(owned) & suite.MANUAL
+
+
+def test_verdicts_follow_the_bars_direction():
+    at_least = suite.Bar("a", "1", "x", ">=", 2.0, "x")
+    at_most = suite.Bar("b", "1", "x", "<=", 2.0, "x")
+    reported = suite.Bar("c", "1", "x")
+    assert at_least.met(2.0) and not at_least.met(1.99)
+    assert at_most.met(2.0) and not at_most.met(2.01)
+    assert reported.met(5.0) is None and at_least.met(float("nan")) is None
+    assert at_least.target == ">= 2x" and reported.target == "reported"
+
+
+def test_growth_exponent_recovers_a_power_law():
+    sizes = [100, 300, 1000, 3000]
+    assert suite.growth_exponent(sizes, [3e-6 * n ** 1.5 for n in sizes]) == \
+        pytest.approx(1.5, abs=1e-9)
+
+
+def test_a_quick_run_is_kept_apart_and_not_judged(tmp_path):
+    results = {"bars": {}}
+    m = suite.Measured(1.0, "1.0 s", "tiny", judged=False)
+    suite.record(results, "demo", True, {"demo_3min": m}, 1.0, (0.0, 0.0))
+    entry = results["bars"]["demo_3min"]
+    assert set(entry) == {"quick"} and entry["quick"]["met"] is None
+    suite.record(results, "demo", False, {"demo_3min": suite.Measured(200.0, "200 s", "x")},
+                 1.0, (0.0, 0.0))
+    assert results["bars"]["demo_3min"]["full"]["met"] is False
+    text = suite.render(results)
+    row = next(line for line in text.splitlines() if "200 s" in line)
+    assert "**not met**" in row and "(quick)" not in row
+
+
+def test_the_committed_table_renders_one_row_per_bar(tmp_path):
+    out = tmp_path / "RESULTS.md"
+    p = subprocess.run([sys.executable, "-m", "benchmarks", "--render", "--markdown", str(out),
+                        "--results", str(REPO / "benchmarks" / "results.json")], cwd=REPO,
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    rows = [line for line in out.read_text().splitlines()
+            if line.startswith("| ") and not line.startswith("| bar ")
+            and not line.startswith("| group ") and "|---" not in line]
+    table = rows[:len(suite.BARS)]
+    assert len(table) == len(suite.BARS)
+    results = json.loads((REPO / "benchmarks" / "results.json").read_text())
+    assert set(results["bars"]) <= set(suite.BARS)
+
+
+def test_an_unknown_group_is_bad_input():
+    p = subprocess.run([sys.executable, "-m", "benchmarks", "--only", "nope"], cwd=REPO,
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and "unknown group 'nope'" in p.stderr
