@@ -10,8 +10,9 @@
    (or ``--arm point``), into ``OUT/evaluation/`` (``report.md``, ``report.json``, the
    figures); the command's output opens with its headline table and the paired verdicts,
    which say "underpowered" where the runs are too few to tell two controllers apart;
-5. **recordings**: one rollout per controller from the evaluation's first start
-   (``OUT/rollouts/<controller>/``, full trajectories) and a Rerun recording (``.rrd``) of
+5. **recordings**: one rollout per controller from the evaluation's first start (the
+   controllers side by side over the workers; ``OUT/rollouts/<controller>/``, full
+   trajectories) and a Rerun recording (``.rrd``) of
    every view, with its headless PNG render, under ``OUT/viz/``
    (:func:`blindsearch.viz.record_demo`): ``dataset.rrd`` (demonstration 0 with its
    reconstructed belief: particles re-run, belief GMM, U), ``model.rrd`` (the policy GMM
@@ -214,7 +215,7 @@ def _rollouts(tmp: Path, report: dict[str, Any], settings: DemoSettings, ref: Pa
     """One full-trajectory rollout per configuration from the evaluation's first start
     (what the rollout recordings animate), under ``tmp/rollouts/<name>``."""
     from blindsearch.control.controllers import NEEDS_MODEL
-    from blindsearch.control.rollout import run_rollouts
+    from blindsearch.parallel import map_tasks
 
     episode = {"n_particles": settings.particles, "time_budget": settings.time_budget,
                "belief_every": settings.belief_every}
@@ -223,15 +224,20 @@ def _rollouts(tmp: Path, report: dict[str, Any], settings: DemoSettings, ref: Pa
     jobs = [(c, c, tmp / "model") for c in DEMO_CONTROLLERS]
     if ref is not None:  # the authors' folder as it is: run_rollouts imports it
         jobs.append(("gmr-reference", "gmr", ref))
-    dirs = []
-    for name, controller, model_dir in jobs:
-        reflexes = report["comparison"][name]["reflexes"]
-        run_rollouts(str(model_dir) if controller in NEEDS_MODEL else None, controller, 1,
-                     tmp / "rollouts" / name, scene=scene, start=report["starts"][0],
-                     seed=seed, workers=workers, arm=arm, episode=episode,
-                     controller_params={"reflexes": reflexes})
-        dirs.append(tmp / "rollouts" / name)
-    return dirs
+    tasks = [(str(model_dir) if controller in NEEDS_MODEL else None, controller,
+              tmp / "rollouts" / name, scene, report["starts"][0], seed, arm, episode,
+              report["comparison"][name]["reflexes"]) for name, controller, model_dir in jobs]
+    # one run each: the controllers run side by side, one per worker
+    map_tasks(_one_rollout, tasks, workers=workers, show_progress=False)
+    return [t[2] for t in tasks]
+
+
+def _one_rollout(model: str | None, controller: str, out: Path, scene: Any, start: Any,
+                 seed: int, arm: str, episode: dict[str, Any], reflexes: list[str]) -> None:
+    from blindsearch.control.rollout import run_rollouts
+
+    run_rollouts(model, controller, 1, out, scene=scene, start=start, seed=seed, workers=1,
+                 arm=arm, episode=episode, controller_params={"reflexes": reflexes})
 
 
 def _record(tmp: Path, rollout_dirs: list[Path], max_particles: int) -> list[Path]:

@@ -49,7 +49,7 @@ import numpy as np
 
 from blindsearch.belief.em import component_logpdf, labelled_moments
 from blindsearch.belief.kernels import KERNELS, jitter_matrix
-from blindsearch.belief.models import TouchModel
+from blindsearch.belief.models import TouchModel, wall_loglik, walls
 from blindsearch.belief.proposal import feature_pool, solids_shell
 from blindsearch.belief.resampling import Resampler, get_resampler
 from blindsearch.scene import Box, Scene, StartRegion
@@ -188,6 +188,10 @@ class ParticleFilter:
         Candidates per particle at a regeneration (default 10).
     pool_cell : float
         Cell of the feature proposal the candidates are drawn from (m, default 0.0025).
+    bound_tolerance : float
+        With a workspace-wall observation (``update(..., bound=...)``): particles farther
+        than this from the wall the arm is held against score the likelihood floor
+        (default 0.01 m, the contact distance).
     """
 
     def __init__(self, scene: Scene, n_particles: int = 1000,
@@ -200,7 +204,7 @@ class ParticleFilter:
                  degeneracy_threshold: float = 0.1, redraw_pool: int = 200,
                  history: int = 400, history_spacing: float = 0.005, move_history: int = 0,
                  regenerate_threshold: float = 0.25, regenerate_factor: int = 10,
-                 pool_cell: float = 0.0025):
+                 pool_cell: float = 0.0025, bound_tolerance: float = 0.01):
         if n_particles < 2:
             raise ValueError("n_particles must be at least 2")
         if kernel not in KERNELS:
@@ -209,6 +213,10 @@ class ParticleFilter:
             raise ValueError("uniform_fraction must be in [0, 1)")
         if redraw_pool < 0:
             raise ValueError("redraw_pool must be >= 0")
+        if not bound_tolerance > 0:
+            raise ValueError("bound_tolerance must be positive")
+        self.bound_tolerance = float(bound_tolerance)
+        self._walls: list[tuple[int, float]] = []  # this step's wall observation
         self.scene = scene
         self.n = int(n_particles)
         self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
@@ -387,9 +395,17 @@ class ParticleFilter:
             self._set_logw(logw)
             self._redrawn = idx
 
-    def update(self, sensation: Any) -> None:
+    def update(self, sensation: Any, bound: Any = None) -> None:
         """Weight by the likelihood of ``sensation`` (4,), reinitialise on total degeneracy,
         resample and move when the ESS is low.
+
+        ``bound`` (3,) of -1 / 0 / +1, optional: the arm is held against the workspace's
+        lower / upper wall along that axis (:attr:`blindsearch.control.arm.StepInfo.at_bound`).
+        The walls are real to the arm, and where it is held against one is as much an
+        observation as a touch: particles farther than ``bound_tolerance`` from that wall
+        score the likelihood floor (:func:`wall_loglik`). Without it a belief that puts the
+        hand in the air over the table, while the hand is held at the workspace's floor
+        beside it, is never contradicted: the hand cannot move, so the particles do not.
 
         Sets ``resampled``, ``reinit`` and ``ess_observed`` (the ESS after weighting,
         before any resampling: the diagnostic worth logging, since after resampling the
@@ -397,11 +413,12 @@ class ParticleFilter:
         z = np.asarray(sensation, dtype=float).reshape(4)
         if not np.all(np.isfinite(z)):
             raise ValueError("sensation must be finite")
+        self._walls = walls(self.scene, bound)
         self.n_steps += 1
         self.resampled = False
         self.reinit = False
         self.regenerated = False
-        ll = self.model.loglik(self._x, z)
+        ll = self._loglik(self._x, z)
         redrawn, self._redrawn = self._redrawn, None
         log_z = None
         if self.redraw_pool > 0 and redrawn is not None:
@@ -436,6 +453,14 @@ class ParticleFilter:
                 self._resample_move(z)
         self.log_evidence += max(log_pred, self.model.log_floor)
         self._remember(z)
+
+    def _loglik(self, points: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """This step's log-likelihood: the touch model's, and the wall observation's."""
+        ll = self.model.loglik(points, z)
+        if self._walls:
+            ll = ll + wall_loglik(points, self._walls, self.bound_tolerance,
+                                  self.model.log_floor)
+        return ll
 
     # ------------------------------------------------------------------ history
     def _remember(self, z: np.ndarray) -> None:
@@ -551,7 +576,7 @@ class ParticleFilter:
         m = self.regenerate_factor * self.n
         pool = feature_pool(self.scene, self.pool_cell)
         cand, log_q = pool.sample(z, m, self.rng)
-        ll = self.model.loglik(cand, z)
+        ll = self._loglik(cand, z)
         keep = ll > self.log_degeneracy
         if not np.any(keep):
             keep = np.isfinite(ll)
@@ -579,7 +604,7 @@ class ParticleFilter:
         """Start again from a uniform belief over the feasible workspace weighted by the
         observation ``z`` (equal weights if every new particle is impossible)."""
         self._x = sample_uniform_feasible(self.scene, self.scene.workspace, self.n, self.rng)
-        ll = self.model.loglik(self._x, z)
+        ll = self._loglik(self._x, z)
         self._set_logw(ll if np.any(np.isfinite(ll)) else np.zeros(self.n))
         self.ess_observed = self.ess
 
@@ -616,7 +641,7 @@ class ParticleFilter:
         if n_sh:
             extra[n_ws:] = shell.lo + extra[n_ws:] * (shell.hi - shell.lo)
         pool = np.vstack([self._x[idx], extra])
-        pll = np.concatenate([ll[idx], self.model.loglik(extra, z)])
+        pll = np.concatenate([ll[idx], self._loglik(extra, z)])
         n = len(pool)
         # V_F q(x) at feasible x (the only ones with weight): the re-drawn particles'
         # density 1/V_F, the workspace box's 1/V_ws, the solids' box's 1/V_sh inside it.
@@ -653,13 +678,13 @@ class ParticleFilter:
             x = x + jitter()
             self.acceptance = 1.0
         else:
-            ll = self.model.loglik(x, z)
+            ll = self._loglik(x, z)
             hist = bool(self._hist_z) and self.move_history > 0
             hl = self.history_loglik(x, self.move_history) if hist else None
             accepted = 0
             for _ in range(self.n_moves):
                 prop = x + jitter()
-                llp = self.model.loglik(prop, z)
+                llp = self._loglik(prop, z)
                 acc = np.log(self.rng.random(self.n)) < llp - ll
                 if hist and acc.any():
                     # Delayed acceptance (Christen & Fox 2005): the history, the costly

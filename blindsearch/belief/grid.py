@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from blindsearch.belief.models import TouchModel
+from blindsearch.belief.models import TouchModel, walls
 from blindsearch.scene import Box, Scene, StartRegion
 
 #: A cell's sensation is "pure air" when its air entry is at least this.
@@ -79,6 +79,7 @@ class GridFilter:
         if not 0.0 <= uniform_fraction < 1.0:
             raise ValueError("uniform_fraction must be in [0, 1)")
         self.uniform_fraction = float(uniform_fraction)
+        self.bound_tolerance = 0.01  # the particle filter's default
         self.model = model if model is not None else TouchModel(scene, floor=likelihood_floor)
         shape = np.maximum(np.floor((self.box.hi - self.box.lo) / self.cell + 1e-9), 1)
         self.shape = tuple(int(s) for s in shape)
@@ -248,14 +249,22 @@ class GridFilter:
         lik[self._near] = np.exp(self.model.loglik_between(z, self._mv_near))
         return lik.reshape(self.shape)
 
-    def update(self, sensation: Any) -> None:
+    def update(self, sensation: Any, bound: Any = None) -> None:
         """Weight every cell by the likelihood of ``sensation`` (4,) and normalise; restart
-        from the uniform belief weighted by it when nothing explains it."""
+        from the uniform belief weighted by it when nothing explains it. ``bound``: the
+        workspace walls the arm is held against (:meth:`ParticleFilter.update`), cells
+        farther than ``bound_tolerance`` (or a cell) from one weighted by the floor."""
         z = np.asarray(sensation, dtype=float).reshape(4)
         if not np.all(np.isfinite(z)):
             raise ValueError("sensation must be finite")
         self.n_steps += 1
         lik = self.likelihood(z)
+        for axis, at in walls(self.scene, bound):
+            tol = max(self.bound_tolerance, float(self.cell[axis]))
+            far = np.abs(self.axes[axis] + self.offset[axis] - at) > tol
+            shape = [1, 1, 1]
+            shape[axis] = -1
+            lik = lik * np.where(far, self.model.floor, 1.0).reshape(shape)
         p = self._p * lik
         total = p.sum()
         # With eps > 0 every feasible cell keeps mass and the floor keeps every likelihood

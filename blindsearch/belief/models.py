@@ -27,6 +27,7 @@ distance judgements err by ~10 %), and a robot's odometry by much less.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -102,6 +103,30 @@ class TouchModel:
     @property
     def log_floor(self) -> float:
         return float(np.log(self.floor))
+
+
+def walls(scene: Scene, bound: Any) -> list[tuple[int, float]]:
+    """The workspace walls an arm reports being held against: ``bound`` (3,) of -1 / 0 /
+    +1 per axis (lower / none / upper wall; None: none) as ``[(axis, coordinate)]``."""
+    if bound is None:
+        return []
+    b = np.asarray(bound, dtype=float).reshape(3)
+    if not np.all(np.isfinite(b)):
+        raise ValueError("bound must be finite")
+    ws = scene.workspace
+    return [(a, float(ws.lo[a] if b[a] < 0 else ws.hi[a])) for a in range(3) if b[a] != 0]
+
+
+def wall_loglik(points: np.ndarray, wall_list: list[tuple[int, float]], tolerance: float,
+                log_floor: float) -> np.ndarray:
+    """(N,) log-likelihood of being held against every wall of ``wall_list``: 0 within
+    ``tolerance`` of each, ``log_floor`` for each wall a point is farther from (a wall
+    observation weighs like a touch that disagrees)."""
+    pts = np.atleast_2d(points)
+    out = np.zeros(len(pts))
+    for axis, at in wall_list:
+        out[np.abs(pts[:, axis] - at) > tolerance] += log_floor
+    return out
 
 
 @dataclass(frozen=True)

@@ -203,19 +203,24 @@ class BeliefTracker:
         return self._summary
 
     # ------------------------------------------------------------------ stepping
-    def step(self, displacement: Any, sensation: Any, noise_std: float | None = None
-             ) -> BeliefSummary:
+    def step(self, displacement: Any, sensation: Any, noise_std: float | None = None,
+             bound: Any = None) -> BeliefSummary:
         """One full belief step: predict by ``displacement`` (3,), update with ``sensation``
         (4,), refit the belief GMM, compute the entropy bounds.
 
         ``noise_std`` (m per step) defaults to the motion model's value for this
-        displacement and ``dt``.
+        displacement and ``dt``. ``bound`` (3,) of -1 / 0 / +1: the workspace walls the arm
+        is held against (:meth:`ParticleFilter.update`); None or zeros: none.
         """
         d = np.asarray(displacement, dtype=float).reshape(3)
         if noise_std is None:
             noise_std = self.motion.noise_std(d, self.dt)
         self.filter.predict(d, noise_std)
-        self.filter.update(sensation)
+        if bound is not None and np.any(np.asarray(bound) != 0):
+            self.filter.update(sensation, bound)
+            self._fit_w = None  # a wall observation is a material change: refit
+        else:
+            self.filter.update(sensation)
         feature = int(np.argmax(np.asarray(sensation, dtype=float)))
         if self._can_hold(feature):
             self._summary = self._hold(d)

@@ -17,6 +17,18 @@ import numpy as np
 from blindsearch.scene import Scene
 
 ARMS: tuple[str, ...] = ("wam", "point")
+
+
+def wall_contact(reference: np.ndarray, command: np.ndarray, lo: np.ndarray | None,
+                 hi: np.ndarray | None) -> np.ndarray:
+    """(3,) -1 / 0 / +1: ``reference`` (the clamped tip reference) sits on the lower /
+    upper workspace wall along an axis while ``command`` pushes outward there."""
+    out = np.zeros(3)
+    if lo is None or hi is None:
+        return out
+    out[(reference <= lo + 1e-9) & (command < 0)] = -1.0
+    out[(reference >= hi - 1e-9) & (command > 0)] = 1.0
+    return out
 """Names accepted by :func:`make_arm`."""
 
 
@@ -47,6 +59,11 @@ class StepInfo:
         The largest contact force (N) at any simulation step of the period.
     tilt : float
         Probe tilt from vertical (rad) at the end of the period (0 for the point probe).
+    at_bound : (3,) array
+        -1 / 0 / +1 per axis: at the end of the period the tip is held against the
+        workspace's lower / upper wall along that axis (the controller's reference is
+        clamped there while the command pushes outward). The workspace's walls are real
+        to the arm; the loop tells the belief (``BeliefTracker.step(bound=...)``).
     """
 
     sensation: np.ndarray
@@ -58,6 +75,7 @@ class StepInfo:
     contact_force_vector: np.ndarray = field(default_factory=lambda: np.zeros(3))
     contact_force_max: float = 0.0
     tilt: float = 0.0
+    at_bound: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 class Arm(Protocol):

@@ -19,7 +19,8 @@ Modelling choices (named parameters):
   metres around the tip, like the impedance controller's: when the probe is blocked the
   reference stays at most ``leash`` inside the solid and the reported contact force is a
   spring ``stiffness * |x_ref - x|`` (bounded by ``stiffness * leash``).
-* The workspace box of the scene is a hard (unfelt) wall: the probe is clipped to it.
+* The workspace box of the scene is a hard wall without a touch: the probe is clipped to
+  it, and reports when it is held there (``StepInfo.at_bound``).
 * Odometry is the true displacement plus optional Gaussian noise
   (``odometry_noise`` metres per period, drawn from the ``rng`` given).
 """
@@ -28,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from blindsearch.control.arm import StepInfo
+from blindsearch.control.arm import StepInfo, wall_contact
 from blindsearch.scene import Scene
 from blindsearch.solids import sweep
 
@@ -159,4 +160,5 @@ class PointProbe:
             tip=x1.copy(),
             contact_force_vector=force_vec,
             contact_force_max=float(force),
+            at_bound=wall_contact(x1, v_cmd, self._ws_lo, self._ws_hi),
         )

@@ -138,7 +138,7 @@ def run_episode(controller: SearchController, scene: Scene, start: Any, rng: np.
                 tracker_params: dict[str, Any] | None = None,
                 arm_params: dict[str, Any] | None = None, record_particles: int = 0,
                 particles_every: int = 10, uniform_rate: float | None = 0.1,
-                tracker: BeliefTracker | None = None) -> EpisodeResult:
+                tracker: BeliefTracker | None = None, walls: bool = True) -> EpisodeResult:
     """Run one closed-loop search.
 
     Parameters
@@ -179,6 +179,9 @@ def run_episode(controller: SearchController, scene: Scene, start: Any, rng: np.
         at the rate the policy saw in training. None = the tracker's default per step.
     tracker : BeliefTracker, optional
         A ready tracker to use instead of building one (tests, benchmarks).
+    walls : bool
+        The belief is told when the arm is held against a workspace wall (default True;
+        see :class:`~blindsearch.control.stepper.Stepper`).
 
     Returns
     -------
@@ -195,7 +198,7 @@ def run_episode(controller: SearchController, scene: Scene, start: Any, rng: np.
                                control_rate, uniform_rate, **(tracker_params or {}))
     controller.reset(r_ctrl)
     stepper = Stepper(arm_obj, tracker, controller, dt, belief_every, heading, filter_noise,
-                      teleport)
+                      teleport, walls)
     rec = Recorder(int(np.ceil(time_budget * control_rate)) + 2, record_particles)
     err_before = float("nan")
     wall0 = time.perf_counter()

@@ -24,7 +24,8 @@ priority:
            either for ``hold`` s (one timer: it is one behaviour, lifting a finger over a
            ledge, with two triggers)
 ``blocked`` held back without contact (moving at under a fifth of the command, no contact
-           force: the arm's reach or the workspace wall, which no sensation reports) for
+           force: the arm's reach or the workspace wall; neither is felt, the wall is
+           told to the belief, ``StepInfo.at_bound``) for
            ``after`` s, head for the goal's footprint on the table top for ``hold`` s
 ``descend`` nothing felt for ``after`` s while x̂ is over the table and above its top: go
            straight down until something is felt

@@ -90,11 +90,15 @@ class Stepper:
     teleport : Teleport, optional
         Fault injection: checked after every period (not once the goal is touched); when
         due, the arm's true tip jumps and ``teleported_at`` records when.
+    walls : bool
+        Tell the belief when the arm is held against a workspace wall (``StepInfo.at_bound``;
+        default True). False: the touch alone, as before the walls were observed.
     """
 
     def __init__(self, arm: Arm, tracker: BeliefTracker, controller: SearchController, dt: float,
                  belief_every: int = 2, heading: str = "measured",
-                 filter_noise: float | None = None, teleport: Teleport | None = None) -> None:
+                 filter_noise: float | None = None, teleport: Teleport | None = None,
+                 walls: bool = True) -> None:
         if heading not in HEADINGS:
             raise ValueError("heading must be 'measured' or 'command'")
         if belief_every < 1:
@@ -102,6 +106,7 @@ class Stepper:
         self.arm, self.tracker, self.controller = arm, tracker, controller
         self.dt, self.belief_every, self.heading = float(dt), int(belief_every), heading
         self.filter_noise = filter_noise
+        self.walls = bool(walls)
         self.teleport = teleport
         self.teleported_at: float | None = None
         self.summary = tracker.summary()
@@ -130,8 +135,10 @@ class Stepper:
     def update_belief(self) -> None:
         """Update the belief with the odometry since the last update and the latest touch."""
         t0 = time.perf_counter()
-        self.summary = self.tracker.step(self._odo, np.asarray(self._info.sensation, dtype=float),
-                                         self.filter_noise)
+        info = self._info
+        bound = info.at_bound if self.walls else None
+        self.summary = self.tracker.step(self._odo, np.asarray(info.sensation, dtype=float),
+                                         self.filter_noise, bound)
         self.timing["belief"] += time.perf_counter() - t0
         self._odo[:] = 0.0
         self._pending = 0

@@ -51,7 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from blindsearch.control.arm import StepInfo
+from blindsearch.control.arm import StepInfo, wall_contact
 from blindsearch.scene import Scene
 
 # --------------------------------------------------------------------------- Barrett's numbers
@@ -617,7 +617,9 @@ class WamArm:
         mujoco.mj_comPos(m, d)
         tip = d.site_xpos[self.site_id].copy()
         sensation, goal = self.touch.update(tip, self._raw, float(d.time))
+        c = self.controller
         return StepInfo(sensation=sensation, goal_touched=goal,
                         contact_force=f_sum / self.n_substeps, odometry=self.odometer.take(),
                         q=d.qpos.copy(), tip=tip, contact_force_max=f_max, tilt=self.tilt(),
-                        contact_force_vector=fv_sum / self.n_substeps)
+                        contact_force_vector=fv_sum / self.n_substeps,
+                        at_bound=wall_contact(c.x_ref, v, c.ws_lo, c.ws_hi))
