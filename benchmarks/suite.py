@@ -775,9 +775,10 @@ def render(results: dict[str, Any]) -> str:
             f"{e['commit']} (m{m}) |")
         if e.get("note"):
             notes.append(f"- **{bar_id}**: {e['note']}")
-    lines += ["", "† Measured by the group's script before this command existed, as "
-              "recorded then (`git show e6f6009:benchmarks/RESULTS.md`); the group's next run "
-              "replaces it.", "", "## Notes", "", *notes, "", "## Machines", ""]
+    lines += ["", "† Not the group's own run (its `source` in results.json): a figure "
+              "recorded before this command existed (`git show e6f6009:benchmarks/RESULTS.md`"
+              ") or measured with `blindsearch evaluate`; the group's next run replaces it.",
+              "", "## Notes", "", *notes, "", "## Machines", ""]
     lines += [f"- m{i}: {name}" for name, i in machines.items()]
     lines += ["", "## Groups", "",
               "| group | measures | minutes (quick, full; 2 cores) |", "|---|---|---|"]
