@@ -325,7 +325,7 @@ def g_reconstruct(quick: bool, log: Path) -> dict[str, Measured]:
     }
 
 
-def g_models(quick: bool, log: Path) -> dict[str, Measured]:
+def g_gmr(quick: bool, log: Path) -> dict[str, Measured]:
     import contextlib
     import io
 
@@ -338,6 +338,31 @@ def g_models(quick: bool, log: Path) -> dict[str, Measured]:
         model, label = b.k101_model()
         single = b.bench_single(model, label)
         batch = b.bench_batch(model, label, 20_000 if quick else 100_000)
+    with log.open("a") as f:
+        f.write(out.getvalue())
+    return {
+        "dcgmr_query_50us": Measured(single["dc_wall_us"], f"{single['dc_wall_us']:.1f} us",
+                                     f"{label}, smooth belief; CPU {single['dc_cpu_us']:.1f} us"
+                                     f"; gmr predict {single['gmr_wall_us']:.0f} us"),
+        "batched_gmr_3x_gmr": Measured(
+            batch["ratio"] if batch["equal"] else float("nan"),
+            f"{batch['ratio']:.1f}x" + ("" if batch["equal"] else " (results differ)"),
+            f"gmr GMM.predict; {batch['queries']} queries: ours {batch['ours_s']:.3f} s, gmr "
+            f"{batch['gmr_s']:.3f} s; max |difference| {batch['max_diff']:.1e}",
+            judged=not quick),
+    }
+
+
+def g_fit(quick: bool, log: Path) -> dict[str, Measured]:
+    import contextlib
+    import io
+
+    from threadpoolctl import threadpool_limits
+
+    from benchmarks import bench_models as b
+
+    out = io.StringIO()
+    with threadpool_limits(1), contextlib.redirect_stdout(out):
         fit = b.bench_fit(4000 if quick else 20_000, 10 if quick else 40, 2, 10)
         sizes = [2000, 5000] if quick else [2000, 5000, 20_000, 50_000, 100_000]
         fits = {n: (fit if n == fit["triples"] else b.bench_fit(n, fit["k_max"], 2, 10))
@@ -349,15 +374,6 @@ def g_models(quick: bool, log: Path) -> dict[str, Measured]:
                 f"s, restarts {fit['restarts_s']:.1f} s, final EM {fit['final_em_s']:.1f} s")
     e = growth_exponent(sizes, [fits[n]["wall_s"] for n in sizes])
     return {
-        "dcgmr_query_50us": Measured(single["dc_wall_us"], f"{single['dc_wall_us']:.1f} us",
-                                     f"{label}, smooth belief; CPU {single['dc_cpu_us']:.1f} us"
-                                     f"; gmr predict {single['gmr_wall_us']:.0f} us"),
-        "batched_gmr_3x_gmr": Measured(
-            batch["ratio"] if batch["equal"] else float("nan"),
-            f"{batch['ratio']:.1f}x" + ("" if batch["equal"] else " (results differ)"),
-            f"gmr GMM.predict; {batch['queries']} queries: ours {batch['ours_s']:.3f} s, gmr "
-            f"{batch['gmr_s']:.3f} s; max |difference| {batch['max_diff']:.1e}",
-            judged=not quick),
         "fit_20k_triples_120s": Measured(fit["wall_s"], f"{fit['wall_s']:.1f} s", fsetting,
                                          judged=not quick),
         "fit_default_30s": Measured(fit["wall_s"], f"{fit['wall_s']:.1f} s", fsetting,
@@ -629,7 +645,8 @@ GROUPS: dict[str, Group] = {g.name: g for g in [
     Group("resampling", g_resampling, (0.2, 0.2), "systematic resampling vs filterpy"),
     Group("belief_step", g_belief_step, (0.5, 2), "one belief step vs scikit-learn, vs numpy"),
     Group("belief_scaling", g_belief_scaling, (0.5, 3), "belief step against particles"),
-    Group("models", g_models, (1, 12), "GMR queries vs gmr; the fit, its scaling"),
+    Group("gmr", g_gmr, (0.5, 1), "GMR queries vs the gmr package"),
+    Group("fit", g_fit, (1, 11), "the policy fit, its scaling"),
     Group("wam", g_wam, (0.2, 0.5), "the WAM step vs raw mj_step"),
     Group("loop", g_loop, (1, 5), "the closed loop against real time, its split"),
     Group("workers", g_workers, (1, 2), "rollouts on 1 and 2 workers"),
@@ -703,8 +720,8 @@ _GROUP_BARS: dict[str, list[str]] = {
     "belief_scaling": ["belief_step_scaling"],
     "reconstruct": ["reconstruct_150_demos_60s", "reconstruct_150_demos_30s",
                     "reconstruct_scaling"],
-    "models": ["dcgmr_query_50us", "batched_gmr_3x_gmr", "fit_20k_triples_120s",
-               "fit_default_30s", "fit_em_share", "fit_scaling"],
+    "gmr": ["dcgmr_query_50us", "batched_gmr_3x_gmr"],
+    "fit": ["fit_20k_triples_120s", "fit_default_30s", "fit_em_share", "fit_scaling"],
     "wam": ["wam_vs_physics_floor"],
     "loop": ["loop_2x_realtime", "loop_5x_realtime", "loop_physics_vs_floor"],
     "workers": ["rollout_workers_scaling"],

@@ -403,11 +403,31 @@ class Conditioner:
         return w, y[self._n_z:].reshape(self._k, self._do)
 
     def regress(self, X: np.ndarray) -> np.ndarray:
-        """Plain GMR conditional means ``sum_k w_k(x) m_k(x)``, (N, d_out)."""
+        """Plain GMR conditional means ``sum_k w_k(x) m_k(x)``, (N, d_out).
+
+        :meth:`evaluate`'s weights and means without materialising either: the
+        unnormalised weights' exponents are clipped at -80 below each row's largest
+        (exp(-80) = 2e-35 beside that row's 1, nothing at float64 precision; numpy's exp
+        is ~4x slower where it underflows, and a query far from most of the K = 101
+        components underflows in ~40 % of them), zero-weight components stay exactly 0,
+        and the weighted sum of means is one batched product, divided by the weights' sum
+        once per query."""
         X, single = self._check(X)
         out = np.empty((X.shape[0], self._do))
         step = self._chunk()
+        k = self._k
+        dead = ~np.isfinite(self.log_norm)
         for s in range(0, X.shape[0], step):
-            w, m = self.evaluate(X[s:s + step])
-            out[s:s + step] = np.einsum("nk,nko->no", w, m)
+            y = (X[s:s + step] - self.center) @ self._matrix
+            y += self._offset
+            z = y[:, :self._n_z]
+            z *= z
+            lw = self.log_norm - 0.5 * z.reshape(-1, self._di, k).sum(axis=1)
+            lw -= lw.max(axis=1, keepdims=True)
+            np.maximum(lw, -80.0, out=lw)
+            if dead.any():
+                lw[:, dead] = -np.inf
+            np.exp(lw, out=lw)
+            m = y[:, self._n_z:].reshape(-1, k, self._do)
+            out[s:s + step] = np.matmul(lw[:, None, :], m)[:, 0] / lw.sum(axis=1)[:, None]
         return out[0] if single else out
