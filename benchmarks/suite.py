@@ -579,8 +579,29 @@ def g_teleport(quick: bool, log: Path) -> dict[str, Measured]:
     return {"teleport_recovery_98pct": Measured(
         100 * t["found"] / t["runs"], _pct(t["found"], t["runs"]), "; ".join(
             f"{p['place']} {p['found']}/{p['runs']}" for p in r["places"]),
-        note=("Failures by cause: " + ", ".join(f"{k} {v}" for k, v in causes.items()))
-        if causes else "", judged=not quick)}
+        note=("Failures by cause: " + ", ".join(f"{k} {v}" for k, v in causes.items())
+              + "; where they end: " + _end_places(r["failures"])) if causes else "",
+        judged=not quick)}
+
+
+def _end_places(failures: list[dict]) -> str:
+    """How many failed runs end on the table top, on the workspace floor, elsewhere."""
+    from blindsearch.scene import Scene
+
+    scene = Scene.default()
+    top, floor = scene.table_top, scene.workspace.lo[2]
+    n = {"on the table": 0, "on the workspace floor": 0, "beside the table": 0, "in the air": 0}
+    for f in failures:
+        z = float(f["end_z"])
+        if z <= floor + 0.01:
+            n["on the workspace floor"] += 1
+        elif z < top - 0.005:
+            n["beside the table"] += 1
+        elif z <= top + 0.02:
+            n["on the table"] += 1
+        else:
+            n["in the air"] += 1
+    return ", ".join(f"{k} {v}" for k, v in n.items())
 
 
 def g_evaluate_overhead(quick: bool, log: Path) -> dict[str, Measured]:

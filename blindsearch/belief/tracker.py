@@ -206,7 +206,8 @@ class BeliefTracker:
     def step(self, displacement: Any, sensation: Any, noise_std: float | None = None,
              bound: Any = None) -> BeliefSummary:
         """One full belief step: predict by ``displacement`` (3,), update with ``sensation``
-        (4,), refit the belief GMM, compute the entropy bounds.
+        (4,), refit the belief GMM (or hold it: ``summary_hold``), compute the entropy
+        bounds.
 
         ``noise_std`` (m per step) defaults to the motion model's value for this
         displacement and ``dt``. ``bound`` (3,) of -1 / 0 / +1: the workspace walls the arm
