@@ -17,6 +17,8 @@ detail); their full output goes to ``--log-dir`` (a temporary directory by defau
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 import os
@@ -25,7 +27,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -197,6 +199,18 @@ def _cli(log: Path, *args: str) -> float:
     return wall
 
 
+@contextlib.contextmanager
+def _output_to(log: Path) -> Iterator[None]:
+    """Run the block with its printed output appended to ``log`` instead of the terminal."""
+    out = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out):
+            yield
+    finally:
+        with log.open("a") as f:
+            f.write(out.getvalue())
+
+
 def _pct(k: int, n: int) -> str:
     from blindsearch.stats import success_interval
 
@@ -326,20 +340,14 @@ def g_reconstruct(quick: bool, log: Path) -> dict[str, Measured]:
 
 
 def g_gmr(quick: bool, log: Path) -> dict[str, Measured]:
-    import contextlib
-    import io
-
     from threadpoolctl import threadpool_limits
 
     from benchmarks import bench_models as b
 
-    out = io.StringIO()
-    with threadpool_limits(1), contextlib.redirect_stdout(out):
+    with threadpool_limits(1), _output_to(log):
         model, label = b.k101_model()
         single = b.bench_single(model, label)
         batch = b.bench_batch(model, label, 20_000 if quick else 100_000)
-    with log.open("a") as f:
-        f.write(out.getvalue())
     return {
         "dcgmr_query_50us": Measured(single["dc_wall_us"], f"{single['dc_wall_us']:.1f} us",
                                      f"{label}, smooth belief; CPU {single['dc_cpu_us']:.1f} us"
@@ -354,21 +362,15 @@ def g_gmr(quick: bool, log: Path) -> dict[str, Measured]:
 
 
 def g_fit(quick: bool, log: Path) -> dict[str, Measured]:
-    import contextlib
-    import io
-
     from threadpoolctl import threadpool_limits
 
     from benchmarks import bench_models as b
 
-    out = io.StringIO()
-    with threadpool_limits(1), contextlib.redirect_stdout(out):
+    with threadpool_limits(1), _output_to(log):
         fit = b.bench_fit(4000 if quick else 20_000, 10 if quick else 40, 2, 10)
         sizes = [2000, 5000] if quick else [2000, 5000, 20_000, 50_000, 100_000]
         fits = {n: (fit if n == fit["triples"] else b.bench_fit(n, fit["k_max"], 2, 10))
                 for n in sizes}
-    with log.open("a") as f:
-        f.write(out.getvalue())
     fsetting = (f"{fit['triples']} synthetic triples, K = 1..{fit['k_max']} a segment, "
                 f"patience 10, 2 workers: total K {fit['total_k']}; sweep {fit['sweep_s']:.1f} "
                 f"s, restarts {fit['restarts_s']:.1f} s, final EM {fit['final_em_s']:.1f} s")
@@ -483,16 +485,10 @@ def g_workers(quick: bool, log: Path) -> dict[str, Measured]:
 
 
 def g_viz(quick: bool, log: Path) -> dict[str, Measured]:
-    import contextlib
-    import io
-
     from benchmarks import bench_viz as b
 
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out):
+    with _output_to(log):
         r = b.measure(2000, 1000, 80, 1 if quick else 3)
-    with log.open("a") as f:
-        f.write(out.getvalue())
     return {"rrd_2000_steps_few_seconds": Measured(
         r["ours_s"], f"{r['ours_s']:.2f} s", f"best of {r['repeat']}; the row-wise peer "
         f"(set_time + log a step) {r['peer_s']:.2f} s, {r['peer_s'] / r['ours_s']:.1f}x; "
@@ -656,31 +652,57 @@ def g_robustness(quick: bool, log: Path) -> dict[str, Measured]:
 
 @dataclass(frozen=True)
 class Group:
+    """A benchmark run, the bars it measures (in the table's order), its minutes (quick,
+    full; on 2 cores) and what it measures, in words."""
+
     name: str
     run: Callable[[bool, Path], dict[str, Measured]]
-    minutes: tuple[float, float]  # (quick, full), on 2 cores
+    bars: tuple[str, ...]
+    minutes: tuple[float, float]
     what: str
 
 
 GROUPS: dict[str, Group] = {g.name: g for g in [
-    Group("resampling", g_resampling, (0.2, 0.2), "systematic resampling vs filterpy"),
-    Group("belief_step", g_belief_step, (0.5, 2), "one belief step vs scikit-learn, vs numpy"),
-    Group("belief_scaling", g_belief_scaling, (0.5, 3), "belief step against particles"),
-    Group("gmr", g_gmr, (0.5, 1), "GMR queries vs the gmr package"),
-    Group("fit", g_fit, (1, 11), "the policy fit, its scaling"),
-    Group("wam", g_wam, (0.2, 0.5), "the WAM step vs raw mj_step"),
-    Group("loop", g_loop, (1, 5), "the closed loop against real time, its split"),
-    Group("workers", g_workers, (1, 2), "rollouts on 1 and 2 workers"),
-    Group("viz", g_viz, (0.3, 1), "the Rerun recording vs row-wise logging"),
-    Group("reconstruct", g_reconstruct, (1, 4), "belief reconstruction, its scaling"),
-    Group("belief_agreement", g_belief_agreement, (1, 12), "belief GMM vs scikit-learn"),
-    Group("synth", g_synth, (2, 7), "synthetic demonstrators"),
-    Group("demo", g_demo, (3, 8), "blindsearch demo"),
-    Group("robustness", g_robustness, (2, 12), "fuzzed readers, killed commands"),
-    Group("localisation", g_localisation, (1, 17), "localisation from broad priors"),
-    Group("closed_loop", g_closed_loop, (3, 45), "gmr on the WAM from each region"),
-    Group("teleport", g_teleport, (3, 60), "false beliefs: the teleport study"),
-    Group("evaluate_overhead", g_evaluate_overhead, (2, 90), "evaluate vs a hand split"),
+    Group("resampling", g_resampling, ("resampling_10x_filterpy",),
+          (0.2, 0.2), "systematic resampling vs filterpy"),
+    Group("belief_step", g_belief_step, ("belief_step_100x_sklearn", "belief_step_vs_floor"),
+          (0.5, 2), "one belief step vs scikit-learn, vs numpy"),
+    Group("belief_scaling", g_belief_scaling, ("belief_step_scaling",),
+          (0.5, 3), "belief step against particles"),
+    Group("gmr", g_gmr, ("dcgmr_query_50us", "batched_gmr_3x_gmr"),
+          (0.5, 1), "GMR queries vs the gmr package"),
+    Group("fit", g_fit, ("fit_20k_triples_120s", "fit_default_30s", "fit_em_share", "fit_scaling"),
+          (1, 11), "the policy fit, its scaling"),
+    Group("wam", g_wam, ("wam_vs_physics_floor",),
+          (0.2, 0.5), "the WAM step vs raw mj_step"),
+    Group("loop", g_loop, ("loop_2x_realtime", "loop_5x_realtime", "loop_physics_vs_floor"),
+          (1, 5), "the closed loop against real time, its split"),
+    Group("workers", g_workers, ("rollout_workers_scaling",),
+          (1, 2), "rollouts on 1 and 2 workers"),
+    Group("viz", g_viz, ("rrd_2000_steps_few_seconds",),
+          (0.3, 1), "the Rerun recording vs row-wise logging"),
+    Group("reconstruct", g_reconstruct, ("reconstruct_150_demos_60s",
+                                         "reconstruct_150_demos_30s", "reconstruct_scaling"),
+          (1, 4), "belief reconstruction, its scaling"),
+    Group("belief_agreement", g_belief_agreement, ("belief_agrees_as_reference_itself",
+                                                   "belief_agreement_reproducible"),
+          (1, 12), "belief GMM vs scikit-learn"),
+    Group("synth", g_synth, ("synth_default_under_a_minute", "synth_success_95pct",
+                             "synth_risk_averse_edge_time",
+                             "reconstruction_beats_dead_reckoning", "learnability_table_30deg"),
+          (2, 7), "synthetic demonstrators"),
+    Group("demo", g_demo, ("demo_10min", "demo_3min"),
+          (3, 8), "blindsearch demo"),
+    Group("robustness", g_robustness, ("fuzz_readers_zero_other", "fault_injection_zero_other"),
+          (2, 12), "fuzzed readers, killed commands"),
+    Group("localisation", g_localisation, ("localisation_99pct_200_seeds",),
+          (1, 17), "localisation from broad priors"),
+    Group("closed_loop", g_closed_loop, ("gmr_wam_90pct_each_region",),
+          (3, 45), "gmr on the WAM from each region"),
+    Group("teleport", g_teleport, ("teleport_recovery_98pct",),
+          (3, 60), "false beliefs: the teleport study"),
+    Group("evaluate_overhead", g_evaluate_overhead, ("evaluate_500_runs_1p2x_hand_split",),
+          (2, 90), "evaluate vs a hand split"),
 ]}
 
 
@@ -713,59 +735,31 @@ def load_results(path: Path) -> dict[str, Any]:
 def record(results: dict[str, Any], group: str, quick: bool, measured: dict[str, Measured],
            seconds: float, load: tuple[float, float]) -> None:
     """Put a group's measurements into ``results`` (under "quick" or "full")."""
-    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    stamp = {"group": group, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+             "commit": commit(), "machine": machine(), "group_seconds": round(seconds),
+             "load": [round(x, 1) for x in load]}
     for bar_id, m in measured.items():
-        bar = BARS[bar_id]
-        met = bar.met(m.value) if m.judged else None
-        entry = {"value": m.value, "shown": m.shown, "setting": m.setting, "note": m.note,
-                 "judged": m.judged, "met": met, "group": group, "date": when,
-                 "commit": commit(), "machine": machine(), "group_seconds": round(seconds),
-                 "load": [round(x, 1) for x in load]}
-        results["bars"].setdefault(bar_id, {})["quick" if quick else "full"] = entry
+        met = BARS[bar_id].met(m.value) if m.judged else None
+        results["bars"].setdefault(bar_id, {})["quick" if quick else "full"] = {
+            "value": m.value, "shown": m.shown, "setting": m.setting, "note": m.note,
+            "judged": m.judged, "met": met, **stamp}
 
 
 def error_entry(results: dict[str, Any], group: str, quick: bool, err: str) -> None:
-    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
-    for bar_id in bars_of(group):
-        results["bars"].setdefault(bar_id, {})["quick" if quick else "full"] = {
-            "value": None, "shown": "error", "setting": err[:300], "note": "", "judged": True,
-            "met": False, "group": group, "date": when, "commit": commit(),
-            "machine": machine(), "group_seconds": 0, "load": []}
+    """Every bar of a group that failed: an error row, not met."""
+    record(results, group, quick, {b: Measured(None, "error", err[:300]) for b in bars_of(group)},
+           0.0, ())
+    for b in bars_of(group):
+        results["bars"][b]["quick" if quick else "full"]["met"] = False
 
-
-_GROUP_BARS: dict[str, list[str]] = {
-    "resampling": ["resampling_10x_filterpy"],
-    "belief_step": ["belief_step_100x_sklearn", "belief_step_vs_floor"],
-    "belief_agreement": ["belief_agrees_as_reference_itself",
-                         "belief_agreement_reproducible"],
-    "belief_scaling": ["belief_step_scaling"],
-    "reconstruct": ["reconstruct_150_demos_60s", "reconstruct_150_demos_30s",
-                    "reconstruct_scaling"],
-    "gmr": ["dcgmr_query_50us", "batched_gmr_3x_gmr"],
-    "fit": ["fit_20k_triples_120s", "fit_default_30s", "fit_em_share", "fit_scaling"],
-    "wam": ["wam_vs_physics_floor"],
-    "loop": ["loop_2x_realtime", "loop_5x_realtime", "loop_physics_vs_floor"],
-    "workers": ["rollout_workers_scaling"],
-    "viz": ["rrd_2000_steps_few_seconds"],
-    "synth": ["synth_default_under_a_minute", "synth_success_95pct",
-              "synth_risk_averse_edge_time", "reconstruction_beats_dead_reckoning",
-              "learnability_table_30deg"],
-    "closed_loop": ["gmr_wam_90pct_each_region"],
-    "localisation": ["localisation_99pct_200_seeds"],
-    "teleport": ["teleport_recovery_98pct"],
-    "evaluate_overhead": ["evaluate_500_runs_1p2x_hand_split"],
-    "demo": ["demo_10min", "demo_3min"],
-    "robustness": ["fuzz_readers_zero_other", "fault_injection_zero_other"],
-}
-"""Which bars each group measures (the order of the table)."""
 
 MANUAL = {"loop_no_slower_than_before"}
 """Bars measured once, at the change they guard, against code the suite does not run (a
 commit before an API it uses); their entry in results.json is kept as written."""
 
 
-def bars_of(group: str) -> list[str]:
-    return _GROUP_BARS[group]
+def bars_of(group: str) -> tuple[str, ...]:
+    return GROUPS[group].bars
 
 
 def _cell(text: str) -> str:
@@ -826,9 +820,9 @@ def render(results: dict[str, Any]) -> str:
 
 
 def _group_of(bar_id: str) -> str:
-    for g, ids in _GROUP_BARS.items():
-        if bar_id in ids:
-            return g
+    for g in GROUPS.values():
+        if bar_id in g.bars:
+            return g.name
     return "(manual)"
 
 

@@ -49,7 +49,7 @@ import numpy as np
 
 from blindsearch.belief.em import component_logpdf, labelled_moments
 from blindsearch.belief.kernels import KERNELS, jitter_matrix
-from blindsearch.belief.models import TouchModel, wall_loglik, walls
+from blindsearch.belief.models import WALL_TOLERANCE, TouchModel, wall_loglik, walls
 from blindsearch.belief.proposal import feature_pool, solids_shell
 from blindsearch.belief.resampling import Resampler, get_resampler
 from blindsearch.scene import Box, Scene, StartRegion
@@ -204,7 +204,7 @@ class ParticleFilter:
                  degeneracy_threshold: float = 0.1, redraw_pool: int = 200,
                  history: int = 400, history_spacing: float = 0.005, move_history: int = 0,
                  regenerate_threshold: float = 0.25, regenerate_factor: int = 10,
-                 pool_cell: float = 0.0025, bound_tolerance: float = 0.01):
+                 pool_cell: float = 0.0025, bound_tolerance: float = WALL_TOLERANCE):
         if n_particles < 2:
             raise ValueError("n_particles must be at least 2")
         if kernel not in KERNELS:

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from blindsearch.belief.models import TouchModel, walls
+from blindsearch.belief.models import WALL_TOLERANCE, TouchModel, walls
 from blindsearch.scene import Box, Scene, StartRegion
 
 #: A cell's sensation is "pure air" when its air entry is at least this.
@@ -79,7 +79,7 @@ class GridFilter:
         if not 0.0 <= uniform_fraction < 1.0:
             raise ValueError("uniform_fraction must be in [0, 1)")
         self.uniform_fraction = float(uniform_fraction)
-        self.bound_tolerance = 0.01  # the particle filter's default
+        self.bound_tolerance = WALL_TOLERANCE
         self.model = model if model is not None else TouchModel(scene, floor=likelihood_floor)
         shape = np.maximum(np.floor((self.box.hi - self.box.lo) / self.cell + 1e-9), 1)
         self.shape = tuple(int(s) for s in shape)

@@ -105,6 +105,11 @@ class TouchModel:
         return float(np.log(self.floor))
 
 
+WALL_TOLERANCE = 0.01
+"""How far (m) from a wall the arm is held against a position may be and still explain it
+(the contact distance): the filters' default ``bound_tolerance``."""
+
+
 def walls(scene: Scene, bound: Any) -> list[tuple[int, float]]:
     """The workspace walls an arm reports being held against: ``bound`` (3,) of -1 / 0 /
     +1 per axis (lower / none / upper wall; None: none) as ``[(axis, coordinate)]``."""

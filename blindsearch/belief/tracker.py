@@ -217,11 +217,9 @@ class BeliefTracker:
         if noise_std is None:
             noise_std = self.motion.noise_std(d, self.dt)
         self.filter.predict(d, noise_std)
+        self.filter.update(sensation, bound)
         if bound is not None and np.any(np.asarray(bound) != 0):
-            self.filter.update(sensation, bound)
             self._fit_w = None  # a wall observation is a material change: refit
-        else:
-            self.filter.update(sensation)
         feature = int(np.argmax(np.asarray(sensation, dtype=float)))
         if self._can_hold(feature):
             self._summary = self._hold(d)

@@ -374,14 +374,19 @@ class Conditioner:
         m = np.empty((n, k, self._do))
         step = self._chunk()
         for s in range(0, n, step):
-            y = (X[s:s + step] - self.center) @ self._matrix
-            y += self._offset
-            z = y[:, :self._n_z]
-            z *= z
-            w[s:s + step] = _softmax_rows(
-                self.log_norm - 0.5 * z.reshape(-1, self._di, k).sum(axis=1))
-            m[s:s + step] = y[:, self._n_z:].reshape(-1, k, self._do)
+            lw, m[s:s + step] = self._terms(X[s:s + step])
+            w[s:s + step] = _softmax_rows(lw)
         return w, m
+
+    def _terms(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For a chunk of queries: the unnormalised log-weights (N, K) and the
+        conditional means (N, K, d_out, a view), from one product."""
+        y = (X - self.center) @ self._matrix
+        y += self._offset
+        z = y[:, :self._n_z]
+        z *= z
+        lw = self.log_norm - 0.5 * z.reshape(-1, self._di, self._k).sum(axis=1)
+        return lw, y[:, self._n_z:].reshape(-1, self._k, self._do)
 
     def evaluate_one(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`evaluate` for one query ``x`` (d_in,), with as little overhead as possible.
@@ -415,19 +420,13 @@ class Conditioner:
         X, single = self._check(X)
         out = np.empty((X.shape[0], self._do))
         step = self._chunk()
-        k = self._k
         dead = ~np.isfinite(self.log_norm)
         for s in range(0, X.shape[0], step):
-            y = (X[s:s + step] - self.center) @ self._matrix
-            y += self._offset
-            z = y[:, :self._n_z]
-            z *= z
-            lw = self.log_norm - 0.5 * z.reshape(-1, self._di, k).sum(axis=1)
+            lw, m = self._terms(X[s:s + step])
             lw -= lw.max(axis=1, keepdims=True)
             np.maximum(lw, -80.0, out=lw)
             if dead.any():
                 lw[:, dead] = -np.inf
             np.exp(lw, out=lw)
-            m = y[:, self._n_z:].reshape(-1, k, self._do)
             out[s:s + step] = np.matmul(lw[:, None, :], m)[:, 0] / lw.sum(axis=1)[:, None]
         return out[0] if single else out
