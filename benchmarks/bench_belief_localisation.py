@@ -2,7 +2,8 @@
 
 Each run: a start drawn in a start region (the regions in turn), straight down onto the
 table, to an edge (which one, and which of the two ways to the corner, at random), along it
-into the corner, a pause of 10 frames; 1 cm a frame at 50 Hz, the tracked-hand motion model
+into the corner, a pause of 10 frames, keeping clear of the goal block (`scripted_path`);
+1 cm a frame at 50 Hz, the tracked-hand motion model
 (`BeliefTracker` defaults, 1000 particles). The belief starts uniform over the workspace
 ("workspace") or over the run's own start region (one row per region). Reported: the
 fraction of runs whose x̂ is within 2 cm of the hand at the end of the pause (the issue's

@@ -1,11 +1,20 @@
 """The default belief (BeliefTracker at its defaults, 1000 particles) against the exact
-grid Bayes filter (GridFilter, 5 mm cells over the whole workspace) on the five scripted
+grid Bayes filter (GridFilter, 5 mm cells over the whole workspace) on the six scripted
 searches of ``blindsearch.belief.scripted_searches``, all from a belief uniform over the
 workspace: where the exact posterior ends concentrated (corner, edge end, after a false
-belief) the heaviest modes agree within 1 cm; where it ends broad (mid-surface, air) the
-spread within 20 % and the mean within 2 cm (unbiased, and as a rate over seeds). Rates
-over filter seeds against binomial bounds: the particle filter's outcome is random, the
-grid's is not.
+belief) the heaviest modes agree within 1 cm; where it ends broad (mid-surface, air, and
+with the windowed regeneration after a slow first contact) the spread within 20 % and the
+mean within 2 cm (unbiased, and as a rate over seeds). Rates over filter seeds against
+binomial bounds: the particle filter's outcome is random, the grid's is not.
+
+The slow first contact is where the default falls short: it tests each step's surprise
+alone (``regenerate_window=1``), no step of a contact that rises over several frames
+surprises it enough, the few particles that happened to be low become the belief, and 20
+seeds gave spread ratios 0.53 to 1.16 (15 within 20 %) and no mean within 2 cm (3 to 21
+cm off; 21 Dec). With ``regenerate_window=5`` (tested here) 40 seeds gave spread ratios
+0.94 to 1.03, the mean within 2 cm in 31, the seeds' average within 5 mm; it is not the
+default because it made the closed loop's recovery from false beliefs worse
+(docs/belief.md, "Gradual contact").
 
 Measured on these paths (10 to 40 seeds each): the concentrated ones agree in every seed
 (largest distance 4 mm); the broad ones' spread (sqrt of the trace of the covariance)
@@ -41,18 +50,27 @@ def grid():
         g = GridFilter(SCENE, 0.005)
         z = SCENE.sensation(s.truth)
         g.update(z[0])
-        for d, zi in zip(s.displacements, z[1:], strict=True):
-            g.step(d, NOISE, zi)
+        for d, n, zi in zip(s.displacements, _noise(s), z[1:], strict=True):
+            g.step(d, n, zi)
         pts, w = g.representative(4000)
         out[name] = (g, fit_belief_mixture(pts, w, 0.03).means[0])
     return out
 
 
-def _track(s, seed):
-    tr = BeliefTracker(SCENE, 1000, np.random.default_rng(seed))
+def _noise(s):
+    """The motion noise both filters are told at each step: NOISE, and on the slow
+    contact's short frames the same 20 % of the step (2 mm a 1 cm frame)."""
+    n = np.full(len(s.displacements), NOISE)
+    if s.name == "slow contact":
+        n = np.maximum(0.2 * np.linalg.norm(s.displacements, axis=1), 1e-5)
+    return n
+
+
+def _track(s, seed, **params):
+    tr = BeliefTracker(SCENE, 1000, np.random.default_rng(seed), **params)
     z = SCENE.sensation(s.truth)
-    for d, zi in zip(s.displacements, z[1:], strict=True):
-        summary = tr.step(d, zi, noise_std=NOISE)
+    for d, n, zi in zip(s.displacements, _noise(s), z[1:], strict=True):
+        summary = tr.step(d, zi, noise_std=n)
     return tr, summary
 
 
@@ -77,13 +95,22 @@ def test_concentrated_posteriors_have_the_grids_heaviest_mode(grid, name):
 
 @pytest.mark.parametrize("name", ["mid-surface", "air"])
 def test_broad_posteriors_have_the_grids_mean_and_spread(grid, name):
+    _check_broad(grid, name)
+
+
+def test_a_slow_first_contact_with_the_windowed_regeneration(grid):
+    # Not the default's behaviour (see the module docstring): the option is tested here.
+    _check_broad(grid, "slow contact", regenerate_window=5)
+
+
+def _check_broad(grid, name, **params):
     g, _ = grid[name]
     s = SEARCHES[name]
     g_mean, g_spread = g.mean(), np.sqrt(np.trace(g.covariance()))
     assert g_spread > 0.1  # broad indeed
     means, spread_ok = [], 0
     for seed in range(SEEDS):
-        pf = _track(s, seed)[0].filter
+        pf = _track(s, seed, **params)[0].filter
         means.append(pf.mean())
         spread_ok += abs(np.sqrt(np.trace(pf.covariance())) / g_spread - 1.0) < 0.2
     err = np.linalg.norm(np.array(means) - g_mean, axis=1)

@@ -17,7 +17,7 @@ from blindsearch.belief.reconstruct import (
     reconstruct_dataset,
     reconstruct_episode,
 )
-from blindsearch.belief.scripted import scripted_dataset, scripted_episode
+from blindsearch.belief.scripted import scripted_dataset, scripted_episode, scripted_path
 from blindsearch.cli import main
 from blindsearch.errors import BadInput
 from blindsearch.scene import Scene
@@ -35,6 +35,27 @@ def scene():
 def tiny_dataset(tmp_path_factory):
     path = tmp_path_factory.mktemp("belief") / "ds"
     return scripted_dataset(path, 3, seed=5, fps=25.0, speed=(0.15, 0.2))
+
+
+def test_a_search_into_a_corner_keeps_clear_of_the_goal(scene):
+    # Starts above the table, where a straight descent or slide can meet the block: a path
+    # through a solid is one no hand takes, and its touches contradict each other (the
+    # localisation benchmark's misses from "above" were such paths).
+    region = scene.start_region("above")
+    met = 0
+    for seed in range(400):
+        rng = np.random.default_rng(seed)
+        start = region.sample(1, rng)[0]
+        path = scripted_path(scene, start, rng, step=0.01, until_corner=True)
+        assert scene.feasible(path).all(), seed
+        assert not scene.goal_touched(path).any(), seed
+        corner = path[-1]
+        assert np.allclose(np.abs(corner[:2]), scene.table.half[:2] - 0.002), seed
+        # Would the plain straight-down route have met the block? Some of these must.
+        foot = np.clip(start[:2], scene.table.lo[:2] + 0.02, scene.table.hi[:2] - 0.02)
+        g = scene.goal
+        met += bool(np.all((foot > g.lo[:2] - 0.015) & (foot < g.hi[:2] + 0.015)))
+    assert met > 0
 
 
 def test_episode_rows_columns_and_directions(scene):

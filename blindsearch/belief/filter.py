@@ -21,13 +21,20 @@ One step is :meth:`ParticleFilter.predict` then :meth:`ParticleFilter.update`:
    uniformly over the workspace and weighted by the same observation, and ``n_reinit``
    counts it. Weights never become NaN.
 3. When the observation surprises the belief (its predictive likelihood
-   ``sum w p(z | x)`` is below ``regenerate_threshold``, default 0.25, or nobody explains
-   it), the particle set is **regenerated**: ``regenerate_factor * N`` candidates drawn
-   where the touch says the hand can be (:mod:`blindsearch.belief.proposal`), weighted by
-   the likelihood and the posterior density the motion history gives
-   (:meth:`ParticleFilter.posterior_logdensity`), N resampled from them and moved (4.).
+   ``sum w p(z | x)``, or with ``regenerate_window`` K > 1 that of the last K
+   observations, the product of the steps', is below ``regenerate_threshold``, default
+   0.25, or nobody explains it), the particle set is **regenerated**:
+   ``regenerate_factor * N`` candidates drawn where the touch says the hand can be
+   (:mod:`blindsearch.belief.proposal`), weighted by the likelihood and the posterior
+   density the motion history gives (:meth:`ParticleFilter.posterior_logdensity`), N
+   resampled from them and moved (4.).
    On first contact a handful of particles would otherwise survive and their
-   descendants become the belief, often on a mirror image the motion rules out.
+   descendants become the belief, often on a mirror image the motion rules out. A
+   window K > 1 catches contact that comes gradually (an arm slowing onto the table feels
+   contact rise over several steps): no single step is surprising enough, yet together
+   they are, and the resamplings between them keep the few particles that happened to be
+   low. It is not the default: in the closed loop it made false-belief recovery worse,
+   not better (docs/belief.md, "Gradual contact").
 4. When ESS = 1 / sum w^2 falls below ``resample_threshold * N`` (default N/2) the
    particles are resampled (systematic by default; any
    :mod:`blindsearch.belief.resampling` scheme or callable) and moved: ``n_moves``
@@ -182,8 +189,13 @@ class ParticleFilter:
         Last checkpoints the resample-move steps also score (default 0: the current
         likelihood only).
     regenerate_threshold : float
-        Regenerate when the predictive likelihood of a sensation falls below it (default
-        0.25; 0: never, the filter as it was before the regeneration, bit for bit).
+        Regenerate when the predictive likelihood of the last ``regenerate_window``
+        sensations falls below it (default 0.25; 0: never, the filter as it was before the
+        regeneration, bit for bit).
+    regenerate_window : int
+        Sensations whose joint predictive likelihood is tested (default 1: each step
+        alone, the filter as it was before the option, bit for bit). The window restarts
+        after each regeneration.
     regenerate_factor : int
         Candidates per particle at a regeneration (default 10).
     pool_cell : float
@@ -204,6 +216,7 @@ class ParticleFilter:
                  degeneracy_threshold: float = 0.1, redraw_pool: int = 200,
                  history: int = 400, history_spacing: float = 0.005, move_history: int = 0,
                  regenerate_threshold: float = 0.25, regenerate_factor: int = 10,
+                 regenerate_window: int = 1,
                  pool_cell: float = 0.0025, bound_tolerance: float = WALL_TOLERANCE):
         if n_particles < 2:
             raise ValueError("n_particles must be at least 2")
@@ -243,6 +256,8 @@ class ParticleFilter:
             raise ValueError("history and move_history must be >= 0, history_spacing > 0")
         if not 0.0 <= regenerate_threshold <= 1.0 or regenerate_factor < 1:
             raise ValueError("regenerate_threshold must be in [0, 1], regenerate_factor >= 1")
+        if regenerate_window < 1:
+            raise ValueError("regenerate_window must be >= 1")
         if not pool_cell > 0:
             raise ValueError("pool_cell must be positive")
         self.history = int(history)
@@ -250,6 +265,7 @@ class ParticleFilter:
         self.move_history = int(move_history)
         self.regenerate_threshold = float(regenerate_threshold)
         self.regenerate_factor = int(regenerate_factor)
+        self.regenerate_window = int(regenerate_window)
         self.pool_cell = float(pool_cell)
         self._shell: tuple[Box | None, float] | None = None
         self.reset(init)
@@ -273,6 +289,7 @@ class ParticleFilter:
         self.n_regenerate = 0
         self.log_evidence = 0.0
         self.predictive = 1.0
+        self._recent_log_pred: list[float] = []  # since the last regeneration, the window's
         # The motion history: checkpoints (cumulative displacement, sensation, travel, step,
         # evidence) every ``history_spacing`` of travel, the last ``history`` of them.
         self._cum = np.zeros(3)
@@ -438,9 +455,13 @@ class ParticleFilter:
         if degenerate:
             self.reinit = True
             self.n_reinit += 1
+        recent = self._recent_log_pred
+        recent.append(float(log_pred))
+        del recent[:-self.regenerate_window]
         regenerate = self.regenerate_threshold > 0 and (
-            degenerate or self.predictive < self.regenerate_threshold)
+            degenerate or float(np.exp(sum(recent))) < self.regenerate_threshold)
         if regenerate:
+            recent.clear()
             self._regenerate(z)
         else:
             if degenerate:

@@ -36,6 +36,11 @@ def solids_shell(scene: Scene) -> Box | None:
     return Box.from_bounds(lo, hi) if np.all(hi > lo) else None
 
 
+def _outer_and(masks: list[np.ndarray]) -> np.ndarray:
+    """The 3-D grid of ``masks[0][i] & masks[1][j] & masks[2][k]``."""
+    return masks[0][:, None, None] & masks[1][None, :, None] & masks[2][None, None, :]
+
+
 class FeaturePool:
     """Cells around the solids labelled by the feature felt there (see the module
     docstring).
@@ -61,13 +66,24 @@ class FeaturePool:
         self.lo = lo
         self.shape = tuple(int(s) for s in np.maximum(np.ceil((hi - lo) / cell), 1))
         axes = [lo[a] + (np.arange(self.shape[a]) + 0.5) * cell for a in range(3)]
-        centres = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-        label = np.full(len(centres), AIR, dtype=np.int8)
-        feasible = scene.feasible(centres)
-        label[feasible] = np.argmax(scene.sensation(centres[feasible]), axis=1)
-        # Infeasible cells (inside a solid) are never drawn: label -1.
-        label[~feasible] = -1
-        self.label = label.reshape(self.shape)
+        # Feasibility and the distance to the solids are separable over the grid's axes,
+        # so they are built by broadcasting 1-D arrays (a tenth of the cost of evaluating
+        # millions of centres); the sensation is evaluated only within the contact
+        # distance: beyond it contact < 1/2 and air is the argmax (1 - contact > 1/2).
+        feasible = _outer_and([(x >= ws.lo[a]) & (x <= ws.hi[a]) for a, x in enumerate(axes)])
+        d2 = np.full(self.shape, np.inf)
+        for b in scene.boxes:
+            s = [b.half[a] - np.abs(x - b.center[a]) for a, x in enumerate(axes)]
+            feasible &= ~_outer_and([sa > 0.0 for sa in s])
+            o = [np.minimum(sa, 0.0) ** 2 for sa in s]
+            np.minimum(d2, o[0][:, None, None] + o[1][None, :, None] + o[2][None, None, :],
+                       out=d2)
+        near = feasible & (d2 <= (1.0 + 1e-9) * scene.contact_distance ** 2)
+        label = np.where(feasible, AIR, -1).astype(np.int8)  # -1: inside a solid, never drawn
+        idx = np.nonzero(near)
+        centres = np.stack([axes[a][idx[a]] for a in range(3)], axis=1)
+        label[idx] = np.argmax(scene.sensation(centres), axis=1)
+        self.label = label
         self.cells = [np.flatnonzero(label == f) for f in range(AIR)]
         self.counts = np.array([len(c) for c in self.cells], dtype=float)
 
@@ -114,5 +130,6 @@ class FeaturePool:
 
 @functools.lru_cache(maxsize=8)
 def feature_pool(scene: Scene, cell: float = 0.0025) -> FeaturePool:
-    """The scene's :class:`FeaturePool`, built once (about 0.5 s for the default scene)."""
+    """The scene's :class:`FeaturePool`, built once a process (0.7 s of CPU for the default
+    scene)."""
     return FeaturePool(scene, cell)

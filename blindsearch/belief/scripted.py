@@ -25,13 +25,42 @@ def _segment(a: np.ndarray, b: np.ndarray, step: float) -> np.ndarray:
     return a + f * (b - a)
 
 
+def _beside_goal(scene: Scene, foot: np.ndarray, margin: float) -> np.ndarray:
+    """``foot`` (2,), moved out of the goal's footprint grown by ``margin`` along the
+    axis that needs the shorter move, to the side the table has room for."""
+    g, t = scene.goal, scene.table
+    lo, hi = g.lo[:2] - margin, g.hi[:2] + margin
+    if not np.all((foot > lo) & (foot < hi)):
+        return foot
+    room_lo, room_hi = t.lo[:2] + 0.02, t.hi[:2] - 0.02
+    best = None
+    for a in range(2):
+        for target in (lo[a], hi[a]):
+            if room_lo[a] <= target <= room_hi[a]:
+                move = abs(target - foot[a])
+                if best is None or move < best[0]:
+                    best = (move, a, target)
+    if best is None:  # the goal covers the table: nowhere to go
+        return foot
+    out = foot.copy()
+    out[best[1]] = best[2]
+    return out
+
+
 def scripted_path(scene: Scene, start: np.ndarray, rng: np.random.Generator, *,
                   step: float = 0.002, clearance: float = 0.004, inset: float = 0.002,
                   pause_steps: int = 10, until_corner: bool = False) -> np.ndarray:
     """(n, 3) positions: down, to an edge, along it to a corner, along the next edge, to
     the goal. ``step`` is the distance per frame (m), ``clearance`` the hand's height above
     the top surface (in contact), ``inset`` how far inside the rim an edge is followed;
-    ``until_corner``: stop at the end of the pause in the corner."""
+    ``until_corner``: stop at the end of the pause in the corner.
+
+    A full search ends where it first touches the goal (the descent may land on it). A
+    search ``until_corner`` must reach the corner, so it never comes near the goal block
+    (a path through the block is one no hand could take, and its touches would contradict
+    each other): a footprint over the block, or within the contact distance + 5 mm of it,
+    is moved beside it, and a slide to the edge that would pass it takes the other edge
+    first. Other paths are unchanged by this."""
     t = scene.table
     z = scene.table_top + clearance
     sx = float(rng.choice([-1.0, 1.0]))
@@ -41,16 +70,21 @@ def scripted_path(scene: Scene, start: np.ndarray, rng: np.random.Generator, *,
     p0 = np.asarray(start, dtype=float)
     # Keep the approach on the table: clamp the start's footprint inside it.
     foot = np.clip(p0[:2], t.lo[:2] + 0.02, t.hi[:2] - 0.02)
+    if until_corner:
+        foot = _beside_goal(scene, foot, scene.contact_distance + 0.005)
     pts = [p0[None]]
     above = np.array([foot[0], foot[1], p0[2]])
     pts.append(_segment(p0, above, step))
     down = np.array([foot[0], foot[1], z])
     pts.append(_segment(above, down, step))
-    if rng.random() < 0.5:  # reach the x-edge first, then run along y to the corner
-        edge = np.array([ex, foot[1], z])
-    else:
-        edge = np.array([foot[0], ey, z])
-    pts.append(_segment(down, edge, step))
+    x_first = rng.random() < 0.5  # reach the x-edge first, then run along y to the corner
+    for _ in range(2):
+        edge = np.array([ex, foot[1], z]) if x_first else np.array([foot[0], ey, z])
+        slide = _segment(down, edge, step)
+        if not (until_corner and scene.goal_touched(slide).any()):
+            break
+        x_first = not x_first
+    pts.append(slide)
     corner = np.array([ex, ey, z])
     pts.append(_segment(edge, corner, step))
     pts.append(np.repeat(corner[None], pause_steps, axis=0))
@@ -142,12 +176,14 @@ class ScriptedSearch:
 
 def scripted_searches(scene: Scene, step: float = 0.01, pause: int = 10
                       ) -> list[ScriptedSearch]:
-    """Five scripted searches on ``scene`` (built for the default one), ``step`` metres a
+    """Six scripted searches on ``scene`` (built for the default one), ``step`` metres a
     frame, each from a belief uniform over the workspace: into a corner (down, -x to the
     edge, -y along it), to an edge's end (down, +y to the edge, +x along it), a false belief
     (the first search, then the hand is moved unseen into the air over the table's
-    middle and searches the +x+y corner), and two that end broad: a slide over the middle
-    of the surface, and a move through the air. The concentrated ones pause ``pause``
+    middle and searches the +x+y corner), and three that end broad: a slide over the middle
+    of the surface, the same slide after a slow first contact (the last 2 cm of the
+    descent at 0.4 mm a frame, as an arm slowing onto the table feels contact rise over
+    several frames), and a move through the air. The concentrated ones pause ``pause``
     frames at the end."""
     t = scene.table
     z = scene.table_top + 0.004
@@ -166,12 +202,16 @@ def scripted_searches(scene: Scene, step: float = 0.01, pause: int = 10
     d_tel = np.diff(teleport, axis=0)
     d_tel[len(corner) - 1] = 0.0  # the move the filter is not told about
     surface = polyline([0.0, 0.0, 0.20], [0.0, 0.0, z], [0.10, 0.0, z], step=step)
+    slow = np.vstack([polyline([0.0, 0.0, 0.20], [0.0, 0.0, z + 0.02], step=step),
+                      polyline([0.0, 0.0, z + 0.02], [0.0, 0.0, z], step=0.0004)[1:],
+                      polyline([0.0, 0.0, z], [0.10, 0.0, z], step=step)[1:]])
     air = polyline([0.0, 0.0, 0.25], [0.0, 0.0, 0.12], [0.1, 0.05, 0.12], step=step)
     out = []
     for name, path, conc, d in (("corner", corner, True, None),
                                 ("edge end", edge_end, True, None),
                                 ("after a teleport", teleport, True, d_tel),
                                 ("mid-surface", surface, False, None),
+                                ("slow contact", slow, False, None),
                                 ("air", air, False, None)):
         out.append(ScriptedSearch(name, path, np.diff(path, axis=0) if d is None else d,
                                   conc))
