@@ -25,14 +25,14 @@ def _segment(a: np.ndarray, b: np.ndarray, step: float) -> np.ndarray:
     return a + f * (b - a)
 
 
-def _beside_goal(scene: Scene, foot: np.ndarray, margin: float) -> np.ndarray:
+def _beside_goal(scene: Scene, foot: np.ndarray, margin: float, room_lo: np.ndarray,
+                 room_hi: np.ndarray) -> np.ndarray:
     """``foot`` (2,), moved out of the goal's footprint grown by ``margin`` along the
-    axis that needs the shorter move, to the side the table has room for."""
-    g, t = scene.goal, scene.table
+    axis that needs the shorter move, to a side within ``room_lo``-``room_hi``."""
+    g = scene.goal
     lo, hi = g.lo[:2] - margin, g.hi[:2] + margin
     if not np.all((foot > lo) & (foot < hi)):
         return foot
-    room_lo, room_hi = t.lo[:2] + 0.02, t.hi[:2] - 0.02
     best = None
     for a in range(2):
         for target in (lo[a], hi[a]):
@@ -69,21 +69,24 @@ def scripted_path(scene: Scene, start: np.ndarray, rng: np.random.Generator, *,
     ey = sy * (t.half[1] - inset) + t.center[1]
     p0 = np.asarray(start, dtype=float)
     # Keep the approach on the table: clamp the start's footprint inside it.
-    foot = np.clip(p0[:2], t.lo[:2] + 0.02, t.hi[:2] - 0.02)
+    room_lo, room_hi = t.lo[:2] + 0.02, t.hi[:2] - 0.02
+    foot = np.clip(p0[:2], room_lo, room_hi)
     if until_corner:
-        foot = _beside_goal(scene, foot, scene.contact_distance + 0.005)
+        foot = _beside_goal(scene, foot, scene.contact_distance + 0.005, room_lo, room_hi)
     pts = [p0[None]]
     above = np.array([foot[0], foot[1], p0[2]])
     pts.append(_segment(p0, above, step))
     down = np.array([foot[0], foot[1], z])
     pts.append(_segment(above, down, step))
-    x_first = rng.random() < 0.5  # reach the x-edge first, then run along y to the corner
-    for _ in range(2):
+
+    def to_edge(x_first: bool) -> tuple[np.ndarray, np.ndarray]:
         edge = np.array([ex, foot[1], z]) if x_first else np.array([foot[0], ey, z])
-        slide = _segment(down, edge, step)
-        if not (until_corner and scene.goal_touched(slide).any()):
-            break
-        x_first = not x_first
+        return edge, _segment(down, edge, step)
+
+    x_first = rng.random() < 0.5  # reach the x-edge first, then run along y to the corner
+    edge, slide = to_edge(x_first)
+    if until_corner and scene.goal_touched(slide).any():
+        edge, slide = to_edge(not x_first)  # clear of the goal, from a footprint beside it
     pts.append(slide)
     corner = np.array([ex, ey, z])
     pts.append(_segment(edge, corner, step))
