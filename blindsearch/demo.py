@@ -57,13 +57,19 @@ class DemoSettings:
     paired evaluation runs per controller from starts uniform over the table,
     ``time_budget`` simulated seconds per run; ``record_particles`` particles kept per
     recorded belief step of a rollout (for its recording; 0 = none).
+
+    The data stages are the pipeline's own defaults, so the demo fits exactly
+    ``data/policy_model`` and its table shows the policy the README's results are about (a
+    smaller pipeline, 8 x 8 demonstrations at 500 particles, gave a weaker policy whose
+    table said the opposite of the full evaluation); 8 paired runs a controller is what
+    keeps the whole demo near 6 minutes on 2 cores.
     """
 
-    subjects: int = 8
-    trials: int = 8
-    particles: int = 500
-    k_max: int = 20
-    runs: int = 6
+    subjects: int = 15
+    trials: int = 10
+    particles: int = 1000
+    k_max: int = 40
+    runs: int = 8
     time_budget: float = 90.0
     belief_every: int = 2
     record_particles: int = 300
