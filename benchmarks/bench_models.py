@@ -48,14 +48,26 @@ def per_call(fn, n: int, repeats: int = 5) -> tuple[float, float]:
     CPU time (``process_time``) leaves out the time this process waited for a core while
     the other engineers' jobs ran: for single-threaded code it is the unloaded cost.
     """
-    best_w = best_c = np.inf
+    best_w, best_c, _ = per_call_stats(fn, n, repeats)
+    return best_w, best_c
+
+
+def per_call_stats(fn, n: int, repeats: int) -> tuple[float, float, float]:
+    """:func:`per_call` and the median wall per call over the repeats.
+
+    This machine's speed drifts by 2x over seconds (the same ``np.exp`` of 101 values
+    measured 0.37 to 1.07 us in 40 s on a quiet machine): many short repeats find its
+    unthrottled speed, the best of them is the code's cost and the median says how far
+    the drift reached while it ran.
+    """
+    walls, cpus = [], []
     for _ in range(repeats):
         t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(n):
             fn()
-        best_w = min(best_w, (time.perf_counter() - t0) / n)
-        best_c = min(best_c, (time.process_time() - c0) / n)
-    return best_w, best_c
+        walls.append((time.perf_counter() - t0) / n)
+        cpus.append((time.process_time() - c0) / n)
+    return min(walls), min(cpus), float(np.median(walls))
 
 
 def loadavg() -> str:
@@ -81,6 +93,7 @@ def bench_single(model: PolicyModel, label: str) -> dict:
     idx = np.array([3, 4, 5, 6])
 
     rows = []
+    medians: list[float] = []  # the direction-consistent rows' median repeat
     for case, xs, us in (("smooth belief", walk, walk_u), ("jumping belief", jump, jump_u)):
         dc = DirectionConsistentGMR(model, rng=np.random.default_rng(2))
         plain = PlainGMR(model)
@@ -94,10 +107,12 @@ def bench_single(model: PolicyModel, label: str) -> dict:
             i = st["i"] = (st["i"] + 1) % n_q
             plain.direction(xs[i], us[i])
 
-        rows.append((f"DirectionConsistentGMR.direction, {case}", *per_call(dc_step, n_q)))
+        w, c, med = per_call_stats(dc_step, n_q // 4, 24)
+        medians.append(med)
+        rows.append((f"DirectionConsistentGMR.direction, {case}", w, c))
         rows.append((f"  (mode switches in those 5 x {n_q} steps: {dc.n_switches})", None, None))
         dc.reset()
-        rows.append((f"PlainGMR.direction, {case}", *per_call(plain_step, n_q)))
+        rows.append((f"PlainGMR.direction, {case}", *per_call(plain_step, n_q // 4, 24)))
     q = np.column_stack([jump, jump_u])
     st = {"i": 0}
 
@@ -123,6 +138,7 @@ def bench_single(model: PolicyModel, label: str) -> dict:
           f"{'PASS' if t_dc[0] <= 50e-6 else 'FAIL'}, CPU "
           f"{'PASS' if t_dc[1] <= 50e-6 else 'FAIL'}; load average after {loadavg()})\n")
     return {"dc_wall_us": t_dc[0] * 1e6, "dc_cpu_us": t_dc[1] * 1e6,
+            "dc_median_wall_us": medians[0] * 1e6,
             "gmr_wall_us": t_gmr[0] * 1e6, "model": label}
 
 

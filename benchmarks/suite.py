@@ -350,7 +350,9 @@ def g_gmr(quick: bool, log: Path) -> dict[str, Measured]:
         batch = b.bench_batch(model, label, 20_000 if quick else 100_000)
     return {
         "dcgmr_query_50us": Measured(single["dc_wall_us"], f"{single['dc_wall_us']:.1f} us",
-                                     f"{label}, smooth belief; CPU {single['dc_cpu_us']:.1f} us"
+                                     f"{label}, smooth belief, best of 24 repeats of 1024 "
+                                     f"queries (median {single['dc_median_wall_us']:.1f} us: "
+                                     f"the machine's drift); CPU {single['dc_cpu_us']:.1f} us"
                                      f"; gmr predict {single['gmr_wall_us']:.0f} us"),
         "batched_gmr_3x_gmr": Measured(
             batch["ratio"] if batch["equal"] else float("nan"),

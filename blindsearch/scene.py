@@ -47,6 +47,16 @@ FEATURES: tuple[str, ...] = ("corner", "edge", "surface", "air")
 CORNER, EDGE, SURFACE, AIR = range(4)
 
 
+def within(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(N,) bool: ``lo <= p <= hi`` on every axis, for points (N, 3).
+
+    The same as ``np.all((p >= lo) & (p <= hi), axis=-1)``, column by column: a reduction
+    along a length-3 axis costs numpy more than the six comparisons (3x at N = 1000)."""
+    x, y, z = points[:, 0], points[:, 1], points[:, 2]
+    return ((x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])
+            & (z >= lo[2]) & (z <= hi[2]))
+
+
 def _sigmoid(x: np.ndarray) -> np.ndarray:
     # exp of a large negative number underflows to 0 harmlessly; clip avoids overflow warnings.
     return 1.0 / (1.0 + np.exp(-np.clip(x, -60.0, 60.0)))
@@ -325,7 +335,9 @@ class Scene:
 
     def in_workspace(self, points: np.ndarray) -> np.ndarray:
         pts = np.atleast_2d(np.asarray(points, dtype=float))
-        return np.all((pts >= self.workspace.lo) & (pts <= self.workspace.hi), axis=-1)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            return np.all((pts >= self.workspace.lo) & (pts <= self.workspace.hi), axis=-1)
+        return within(pts, self.workspace.lo, self.workspace.hi)
 
     def feasible(self, points: np.ndarray) -> np.ndarray:
         """(N,) bool: inside the workspace and not inside a solid box (on its surface is
@@ -334,7 +346,8 @@ class Scene:
         ok = self.in_workspace(pts)
         for b in self.boxes:
             # strictly inside a box: every inward distance positive (signed distance < 0)
-            ok &= ~np.all(b.inward(pts) > 0.0, axis=-1)
+            s = b.inward(pts)
+            ok &= ~((s[..., 0] > 0.0) & (s[..., 1] > 0.0) & (s[..., 2] > 0.0))
         return ok
 
     def goal_touched(self, points: np.ndarray) -> np.ndarray:
@@ -361,8 +374,19 @@ class Scene:
         ok = self.in_workspace(pts)
         for b in self.boxes:
             s = b.inward(pts)
-            ok &= ~np.all(s > 0.0, axis=-1)
-            d = np.linalg.norm(np.minimum(s, 0.0), axis=-1)
+            s0, s1, s2 = s[:, 0], s[:, 1], s[:, 2]
+            ok &= ~((s0 > 0.0) & (s1 > 0.0) & (s2 > 0.0))
+            # |min(s, 0)|, column by column: the same sums, in the same order, as
+            # np.linalg.norm(np.minimum(s, 0), axis=-1) (2x faster at N = 1000).
+            d = np.minimum(s0, 0.0)
+            d *= d
+            m = np.minimum(s1, 0.0)
+            m *= m
+            d += m
+            np.minimum(s2, 0.0, out=m)
+            m *= m
+            d += m
+            np.sqrt(d, out=d)
             near = _sigmoid((self.feature_radius - s) / self.feature_width)
             if best_d is None:
                 best_d, best_b = d, near
@@ -371,11 +395,16 @@ class Scene:
                 best_d = np.where(closer, d, best_d)
                 best_b = np.where(closer[:, None], near, best_b)
         contact = _sigmoid((self.contact_distance - best_d) / self.contact_width)
-        bs = -np.sort(-best_b, axis=-1)  # descending: b1 >= b2 >= b3
+        # b1 >= b2 >= b3 of each row, by selection (exactly a sort, 3x cheaper): only the
+        # middle and the smallest enter the sensation.
+        a, b, c = best_b[:, 0], best_b[:, 1], best_b[:, 2]
+        lo_ab = np.minimum(a, b)
+        b3 = np.minimum(lo_ab, c)
+        b2 = np.maximum(lo_ab, np.minimum(np.maximum(a, b), c))
         out = np.empty((pts.shape[0], 4))
-        out[:, CORNER] = contact * bs[:, 2]
-        out[:, EDGE] = contact * (bs[:, 1] - bs[:, 2])
-        out[:, SURFACE] = contact * (1.0 - bs[:, 1])
+        out[:, CORNER] = contact * b3
+        out[:, EDGE] = contact * (b2 - b3)
+        out[:, SURFACE] = contact * (1.0 - b2)
         out[:, AIR] = 1.0 - contact
         return out, ok
 
