@@ -1,5 +1,6 @@
-"""``python -m benchmarks [--quick] [--only G,...] [--skip G,...] [--list]``: run the
-benchmark groups and regenerate ``benchmarks/RESULTS.md`` (see :mod:`benchmarks.suite`)."""
+"""``python -m benchmarks [--quick] [--only G,...] [--skip G,...] [--baseline REV] [--list]``:
+run the benchmark groups and regenerate ``benchmarks/RESULTS.md`` (see
+:mod:`benchmarks.suite`)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("RERUN_ANALYTICS", "0")
 
 import argparse  # noqa: E402
+import contextlib  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
@@ -36,6 +38,9 @@ def main() -> int:
                     help="each group's full output (default: a temporary directory)")
     ap.add_argument("--render", action="store_true",
                     help="only regenerate the markdown from the results")
+    ap.add_argument("--baseline", default=None, metavar="REV",
+                    help="also run the reconstruction and fit benchmarks on commit REV's "
+                         "code, alternated with this commit's (the ratio rows)")
     args = ap.parse_args()
     if args.list:
         for g in suite.GROUPS.values():
@@ -53,6 +58,20 @@ def main() -> int:
         return 2
     names = [n for n in names if n not in skip]
     results = suite.load_results(args.results)
+    with contextlib.ExitStack() as stack:
+        if args.baseline is not None and not args.render:
+            try:
+                suite.BASELINE = stack.enter_context(suite.baseline_tree(args.baseline))
+            except ValueError as e:
+                print(f"python -m benchmarks: {e}", file=sys.stderr)
+                return 2
+        _run(args, names, results)
+    suite.write_atomic(args.markdown, suite.render(results))
+    print(f"wrote {args.markdown}", file=sys.stderr)
+    return 0
+
+
+def _run(args: argparse.Namespace, names: list[str], results: dict) -> None:
     if not args.render:
         log_dir = args.log_dir or Path(tempfile.mkdtemp(prefix="benchmarks-"))
         log_dir.mkdir(parents=True, exist_ok=True)
@@ -84,9 +103,6 @@ def main() -> int:
             # after every group: an interrupted run keeps what it measured
             suite.write_atomic(args.results, suite.dump(results))
             suite.write_atomic(args.markdown, suite.render(results))
-    suite.write_atomic(args.markdown, suite.render(results))
-    print(f"wrote {args.markdown}", file=sys.stderr)
-    return 0
 
 
 if __name__ == "__main__":

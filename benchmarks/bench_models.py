@@ -16,6 +16,7 @@ BLAS is pinned to one thread in this process (and in the fit's workers).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import time
 from pathlib import Path
@@ -218,6 +219,7 @@ def main() -> None:
     ap.add_argument("--k-max", type=int, default=40)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--patience", type=int, default=10, help="0: sweep the whole K range")
+    ap.add_argument("--json", type=Path, default=None, help="write the fit's figures here")
     args = ap.parse_args()
     print(f"cores: {os.cpu_count()}; numpy {np.__version__}; BLAS pinned to 1 thread\n")
     with threadpool_limits(1):
@@ -226,7 +228,9 @@ def main() -> None:
             bench_single(model, label)
             bench_batch(model, label)
         if not args.skip_fit:
-            bench_fit(args.fit_triples, args.k_max, args.workers, args.patience)
+            fit = bench_fit(args.fit_triples, args.k_max, args.workers, args.patience)
+            if args.json is not None:
+                args.json.write_text(json.dumps(fit))
 
 
 if __name__ == "__main__":

@@ -13,6 +13,12 @@ Rows of groups not rerun keep their own date and commit; history lives in git.
 
 The groups call the benchmark scripts beside this file (each also runs alone, with more
 detail); their full output goes to ``--log-dir`` (a temporary directory by default).
+
+``--baseline REV`` also measures the stages a user waits for (the reconstruction, the fit)
+with the code of commit ``REV``, alternated with this commit's in the same run: the same
+benchmark script, run from a temporary ``git worktree`` of ``REV`` (its ``blindsearch``
+first on ``PYTHONPATH``). On a machine whose speed drifts (this one: 2x over seconds, 10-20
+% between runs) that ratio is the measure of a change; the absolute figures are not.
 """
 
 from __future__ import annotations
@@ -97,6 +103,10 @@ BARS: dict[str, Bar] = {b.id: b for b in [
         "reference reproduces itself: share where ours agrees"),
     Bar("belief_step_scaling", "20", "belief step CPU against N = 100 to 10,000 particles: "
         "growth exponent (1 = linear)"),
+    Bar("reconstruct_vs_baseline", "20", "belief reconstruction, 40 scripted demonstrations "
+        "on 2 workers: CPU a step of --baseline REV's code over this commit's, alternated"),
+    Bar("fit_vs_baseline", "20", "policy fit, 20,000 triples, K up to 40 a segment, 2 "
+        "workers: wall of --baseline REV's code over this commit's, alternated"),
     Bar("reconstruct_150_demos_60s", "3, 16", "belief reconstruction of 150 scripted "
         "demonstrations (~20,000 steps), 2 workers, wall", "<=", 60, " s"),
     Bar("reconstruct_150_demos_30s", "20", "the same reconstruction, the tighter bar", "<=",
@@ -170,14 +180,45 @@ def _env() -> dict[str, str]:
             "MKL_NUM_THREADS": "1", "MPLBACKEND": "Agg", "RERUN_ANALYTICS": "0"}
 
 
-def _script(log: Path, name: str, *args: str, json_file: Path | None = None) -> Any:
+BASELINE: tuple[Path, str] | None = None
+"""(worktree, commit) of ``--baseline REV`` while the suite runs with one, else None."""
+
+
+@contextlib.contextmanager
+def baseline_tree(rev: str) -> Iterator[tuple[Path, str]]:
+    """A temporary detached ``git worktree`` of ``rev`` (removed afterwards), and its short
+    commit; BadInput-style ``ValueError`` when ``rev`` names no commit."""
+    p = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--verify", "--quiet",
+                        f"{rev}^{{commit}}"], capture_output=True, text=True)
+    if p.returncode != 0:
+        raise ValueError(f"--baseline: no commit '{rev}' in {REPO}")
+    sha = p.stdout.strip()
+    tree = Path(tempfile.mkdtemp(prefix="benchmarks-baseline-")) / "tree"
+    subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "--quiet",
+                    str(tree), sha], check=True, capture_output=True)
+    try:
+        yield tree, sha[:7]
+    finally:
+        subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)],
+                       capture_output=True)
+
+
+def _script(log: Path, name: str, *args: str, json_file: Path | None = None,
+            tree: Path | None = None) -> Any:
     """Run ``benchmarks/NAME.py ARGS`` (one BLAS thread), its output appended to ``log``;
     returns the JSON it wrote to ``json_file``, else the JSON it printed (the output from
-    its first ``{``)."""
+    its first ``{``). With ``tree`` (a worktree of another commit) the same script runs on
+    that commit's ``blindsearch``."""
     cmd = [sys.executable, str(HERE / f"{name}.py"), *args]
-    p = subprocess.run(cmd, capture_output=True, text=True, env=_env(), cwd=REPO)
+    env, cwd = _env(), REPO
+    if tree is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(tree), *filter(None, [
+            os.environ.get("PYTHONPATH")])])
+        cwd = tree
+    p = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd)
     with log.open("a") as f:
-        f.write(f"$ {' '.join(cmd)}\n{p.stdout}\n{p.stderr}\n")
+        where = f"(cd {cwd} && PYTHONPATH={env['PYTHONPATH']}) " if tree is not None else ""
+        f.write(f"$ {where}{' '.join(cmd)}\n{p.stdout}\n{p.stderr}\n")
     if p.returncode != 0:
         raise RuntimeError(f"{name}.py exited {p.returncode}: {p.stderr.strip()[-300:]}")
     if json_file is not None:
@@ -209,6 +250,28 @@ def _output_to(log: Path) -> Iterator[None]:
     finally:
         with log.open("a") as f:
             f.write(out.getvalue())
+
+
+def _alternate(log: Path, rounds: int, run: Callable[[Path | None], float]
+               ) -> tuple[list[float], list[float]]:
+    """``run(tree)`` for this commit (tree None) and the baseline, alternated ``rounds``
+    times, the baseline first in odd rounds: (ours, baseline) costs."""
+    assert BASELINE is not None
+    ours, base = [], []
+    for r in range(rounds):
+        order = [None, BASELINE[0]] if r % 2 == 0 else [BASELINE[0], None]
+        for tree in order:
+            (ours if tree is None else base).append(run(tree))
+    return ours, base
+
+
+def _vs_baseline(ours: list[float], base: list[float], unit: str, what: str) -> Measured:
+    import numpy as np
+
+    ratio = float(np.median(base) / np.median(ours))
+    pairs = ", ".join(f"{b:.2f}/{o:.2f}" for o, b in zip(ours, base, strict=True))
+    return Measured(ratio, f"{ratio:.2f}x ({BASELINE[1]} over this commit)",
+                    f"{what}; {BASELINE[1]}/this commit {unit}, round by round: {pairs}")
 
 
 def _pct(k: int, n: int) -> str:
@@ -326,6 +389,21 @@ def g_reconstruct(quick: bool, log: Path) -> dict[str, Measured]:
         walls[n] = r
     big = walls[sizes[-1]]
     e = growth_exponent(sizes, [walls[n]["wall_s"] for n in sizes])
+    extra = {}
+    if BASELINE is not None:
+        n_ab = 10 if quick else 40
+        with tempfile.TemporaryDirectory() as tmp:
+            ds = Path(tmp) / "scripted"  # one dataset for both, written by this commit
+
+            def cost(tree: Path | None) -> float:
+                return _script(log, "bench_belief_reconstruct", "--episodes", str(n_ab),
+                               "--workers", "2", "--keep", str(ds), tree=tree
+                               )["cpu_ms_per_step"]
+
+            cost(None)  # writes the dataset; warm caches
+            ours, base = _alternate(log, 2, cost)
+        extra["reconstruct_vs_baseline"] = _vs_baseline(
+            ours, base, "ms CPU a step", f"{n_ab} scripted demonstrations, 2 workers")
     setting = (f"{big['episodes']} demonstrations, {big['steps']} steps, 2 workers, "
                f"{big['cpu_ms_per_step']} ms CPU a step; load {big['loadavg_before'][0]:.1f}")
     full = not quick
@@ -336,6 +414,7 @@ def g_reconstruct(quick: bool, log: Path) -> dict[str, Measured]:
                                               judged=full),
         "reconstruct_scaling": Measured(e, f"{e:.2f}", "wall s: " + ", ".join(
             f"{n} demos {walls[n]['wall_s']}" for n in sizes)),
+        **extra,
     }
 
 
@@ -377,7 +456,22 @@ def g_fit(quick: bool, log: Path) -> dict[str, Measured]:
                 f"patience 10, 2 workers: total K {fit['total_k']}; sweep {fit['sweep_s']:.1f} "
                 f"s, restarts {fit['restarts_s']:.1f} s, final EM {fit['final_em_s']:.1f} s")
     e = growth_exponent(sizes, [fits[n]["wall_s"] for n in sizes])
+    extra = {}
+    if BASELINE is not None:
+        n_ab, k_ab = (4000, 10) if quick else (20_000, 40)
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "fit.json"
+
+            def wall(tree: Path | None) -> float:
+                return _script(log, "bench_models", "--only-fit", "--fit-triples", str(n_ab),
+                               "--k-max", str(k_ab), "--json", str(out), json_file=out,
+                               tree=tree)["wall_s"]
+
+            ours, base = _alternate(log, 2, wall)
+        extra["fit_vs_baseline"] = _vs_baseline(
+            ours, base, "s wall", f"{n_ab} synthetic triples, K = 1..{k_ab}, 2 workers")
     return {
+        **extra,
         "fit_20k_triples_120s": Measured(fit["wall_s"], f"{fit['wall_s']:.1f} s", fsetting,
                                          judged=not quick),
         "fit_default_30s": Measured(fit["wall_s"], f"{fit['wall_s']:.1f} s", fsetting,
@@ -673,7 +767,8 @@ GROUPS: dict[str, Group] = {g.name: g for g in [
           (0.5, 3), "belief step against particles"),
     Group("gmr", g_gmr, ("dcgmr_query_50us", "batched_gmr_3x_gmr"),
           (0.5, 1), "GMR queries vs the gmr package"),
-    Group("fit", g_fit, ("fit_20k_triples_120s", "fit_default_30s", "fit_em_share", "fit_scaling"),
+    Group("fit", g_fit, ("fit_20k_triples_120s", "fit_default_30s", "fit_em_share", "fit_scaling",
+                         "fit_vs_baseline"),
           (1, 11), "the policy fit, its scaling"),
     Group("wam", g_wam, ("wam_vs_physics_floor",),
           (0.2, 0.5), "the WAM step vs raw mj_step"),
@@ -684,7 +779,8 @@ GROUPS: dict[str, Group] = {g.name: g for g in [
     Group("viz", g_viz, ("rrd_2000_steps_few_seconds",),
           (0.3, 1), "the Rerun recording vs row-wise logging"),
     Group("reconstruct", g_reconstruct, ("reconstruct_150_demos_60s",
-                                         "reconstruct_150_demos_30s", "reconstruct_scaling"),
+                                         "reconstruct_150_demos_30s", "reconstruct_scaling",
+                                         "reconstruct_vs_baseline"),
           (1, 4), "belief reconstruction, its scaling"),
     Group("belief_agreement", g_belief_agreement, ("belief_agrees_as_reference_itself",
                                                    "belief_agreement_reproducible"),

@@ -72,3 +72,30 @@ def test_an_unknown_group_is_bad_input():
     p = subprocess.run([sys.executable, "-m", "benchmarks", "--only", "nope"], cwd=REPO,
                        capture_output=True, text=True)
     assert p.returncode == 2 and "unknown group 'nope'" in p.stderr
+
+
+def test_an_unknown_baseline_is_bad_input():
+    p = subprocess.run([sys.executable, "-m", "benchmarks", "--only", "fit", "--baseline",
+                        "no-such-commit"], cwd=REPO, capture_output=True, text=True)
+    assert p.returncode == 2 and "no commit 'no-such-commit'" in p.stderr
+
+
+def test_the_baseline_runs_from_its_own_worktree_and_alternates(monkeypatch):
+    if not (REPO / ".git").exists():
+        pytest.skip("not a git checkout")
+    with suite.baseline_tree("HEAD") as (tree, sha):
+        assert (tree / "blindsearch" / "__init__.py").is_file() and len(sha) == 7
+        # the same script on the baseline's package: it imports from the worktree
+        code = "import blindsearch; print(blindsearch.__file__)"
+        out = subprocess.run([sys.executable, "-c", code], cwd=tree,
+                             env={**suite._env(), "PYTHONPATH": str(tree)},
+                             capture_output=True, text=True).stdout
+        assert Path(out.strip()).resolve().is_relative_to(tree.resolve())
+        monkeypatch.setattr(suite, "BASELINE", (tree, sha))
+        calls = []
+        ours, base = suite._alternate(Path("unused"), 2, lambda t: calls.append(t) or len(calls))
+        assert calls == [None, tree, tree, None]  # alternated, the order swapped each round
+        assert ours == [1, 4] and base == [2, 3]
+        m = suite._vs_baseline([2.0, 2.0], [3.0, 3.0], "s", "what")
+        assert m.value == pytest.approx(1.5) and sha in m.shown
+    assert not tree.exists()
