@@ -103,6 +103,111 @@ def test_a_slow_first_contact_with_the_windowed_regeneration(grid):
     _check_broad(grid, "slow contact", regenerate_window=5)
 
 
+def _false_belief_slow_contact():
+    """A belief that is right (started at the hand, in the air over the table) while the
+    hand moves 10 cm through the air; the hand is then moved unseen into the air 2 cm
+    over the table near the -x-y corner and comes down slowly (0.4 mm a frame, as the WAM
+    slows onto the table), then slides 10 cm +x: the teleport study's failing case."""
+    from blindsearch.belief.scripted import polyline
+
+    z = SCENE.table_top + 0.004
+    before = polyline([0.05, 0.10, 0.15], [0.15, 0.10, 0.15], step=0.01)
+    after = np.vstack([polyline([-0.20, -0.28, z + 0.02], [-0.20, -0.28, z], step=0.0004),
+                       polyline([-0.20, -0.28, z], [-0.10, -0.28, z], step=0.01)[1:]])
+    truth = np.vstack([before, after])
+    d = np.diff(truth, axis=0)
+    d[len(before) - 1] = 0.0  # the move the filter is not told about
+    noise = np.maximum(0.2 * np.linalg.norm(d, axis=1), 1e-5)
+    noise[len(before) - 1] = 1e-5
+    return truth, d, noise
+
+
+def test_a_false_belief_found_by_a_slow_contact_with_the_jump_trigger():
+    """The option the false-belief study measured (docs/belief.md, "Gradual contact"):
+    regenerate once the last 10 steps favour "the hand jumped" 20 to 1. Against the exact
+    grid filter from the same start box, whose posterior at the end is broad (the whole
+    top, 23 cm spread). Measured over 20 seeds (21 Dec): with the trigger the spread ratio
+    0.95-1.05, the mean a median 1.7 cm from the exact one (12 within 2 cm), the seeds'
+    average 6 mm from it; at the defaults 0.39-1.06 (9 within 20 %) and 13.0 cm (none
+    within 2 cm): the few re-drawn particles that happened to lie low became the belief."""
+    from blindsearch.scene import Box
+
+    truth, d, noise = _false_belief_slow_contact()
+    init = Box(tuple(truth[0]), (0.01, 0.01, 0.01))
+    z = SCENE.sensation(truth)
+    g = GridFilter(SCENE, 0.005, init=init)
+    g.update(z[0])
+    for di, n, zi in zip(d, noise, z[1:], strict=True):
+        g.step(di, n, zi)
+    g_mean, g_spread = g.mean(), np.sqrt(np.trace(g.covariance()))
+    assert g_spread > 0.1 and g.mass_within(truth[-1], 0.05) < 0.2  # broad: a real search
+    err, ratio, means, fired = [], [], [], 0
+    for seed in range(SEEDS):
+        tr = BeliefTracker(SCENE, 1000, np.random.default_rng(seed), init=init,
+                           jump_bayes_factor=20.0)
+        tr.filter.update(z[0])
+        for di, n, zi in zip(d, noise, z[1:], strict=True):
+            tr.filter.step(di, n, zi)
+        pf = tr.filter
+        fired += pf.n_jump > 0
+        assert pf.n_regenerate > 0  # by one trigger or the other
+        means.append(pf.mean())
+        err.append(np.linalg.norm(pf.mean() - g_mean))
+        ratio.append(np.sqrt(np.trace(pf.covariance())) / g_spread)
+    assert fired >= SEEDS // 2, fired  # 8 of 10 (the predictive trigger in the others)
+    ratio, err = np.array(ratio), np.array(err)
+    # As broad as the exact posterior: within 20 % in 9 of 10 seeds (20 of 20 measured);
+    # at the default's 45 % that happens with probability 0.002.
+    assert int(np.sum(np.abs(ratio - 1.0) < 0.2)) >= 9, ratio
+    assert binom.sf(8, SEEDS, 0.45) < 0.01
+    # Centred on it: a seed's mean within 2 cm in at least 3 of 10 (60 % measured; the
+    # default: none of 20) and the seeds' average within 1.5 cm (unbiased).
+    assert int(np.sum(err < 0.02)) >= 3, err
+    assert np.linalg.norm(np.mean(means, axis=0) - g_mean) < 0.015
+
+
+def _right_belief_after_slow_contact(seed):
+    """The part after the teleport from a belief that is right (the start box at its first
+    point): the same slow contact and slide, with the jump trigger on."""
+    from blindsearch.scene import Box
+
+    truth, d, noise = _false_belief_slow_contact()
+    k = int(np.flatnonzero(np.all(d == 0.0, axis=1))[0]) + 1  # the first point after it
+    truth, d, noise = truth[k:], d[k:], noise[k:]
+    z = SCENE.sensation(truth)
+    tr = BeliefTracker(SCENE, 1000, np.random.default_rng(seed),
+                       init=Box(tuple(truth[0]), (0.01, 0.01, 0.01)), jump_bayes_factor=20.0)
+    for di, n, zi in zip(d, noise, z[1:], strict=True):
+        summary = tr.step(di, zi, noise_std=n)
+    return tr, summary, truth[-1], z[-1]
+
+
+def test_the_jump_trigger_stays_quiet_while_the_belief_is_right():
+    # 20 of 20 seeds measured: no jump regeneration, x̂ within 2 mm.
+    for seed in range(SEEDS):
+        tr, summary, truth, _ = _right_belief_after_slow_contact(seed)
+        assert tr.filter.n_jump == 0, seed
+        assert np.linalg.norm(summary.x_hat - truth) < 0.01, seed
+
+
+def test_a_jump_regeneration_keeps_a_belief_that_was_right():
+    # The regeneration's proposal includes the old particles: a belief that was right is
+    # concentrated where the feature pool's candidates are thin (a 1 cm blob), and without
+    # them its "no jump" term is lost. Measured, regenerating a right belief at the end of
+    # the path above (20 seeds): with them the mean within 2 mm in every seed; from the
+    # pool alone within 1 cm in 12 of 20 (up to 32 cm off).
+    for seed in range(SEEDS):
+        tr, _, truth, z = _right_belief_after_slow_contact(seed)
+        tr.filter._regenerate(z, cloud=True)
+        assert np.linalg.norm(tr.filter.mean() - truth) < 0.01, seed
+
+
+def test_the_jump_option_is_validated():
+    for bad in (0.5, 1.0, -2.0):
+        with pytest.raises(ValueError, match="jump_bayes_factor"):
+            BeliefTracker(SCENE, 100, np.random.default_rng(0), jump_bayes_factor=bad)
+
+
 def _check_broad(grid, name, **params):
     g, _ = grid[name]
     s = SEARCHES[name]

@@ -198,6 +198,7 @@ def test_sigkill_midway_then_resume_gives_the_same_report(tiny, tmp_path):
     (["--controllers", "gmr,nope"], "unknown controller"),
     (["--runs", "0"], "--runs"),
     (["--teleport-at", "500"], "--teleport-at"),
+    (["--jump-bayes-factor", "0.5"], "--jump-bayes-factor"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, text):
     rc = main(["evaluate", str(MODEL), "--out", str(tmp_path / "e"), *argv])
@@ -325,3 +326,14 @@ def test_report_numbers_match_a_direct_computation():
     p = [q for q in rep["pairs"] if q["a"] == "gmr" and q["b"] == "greedy"][0]
     assert p["distance"]["median_difference"] == pytest.approx(-0.5)
     assert p["distance"]["p_wilcoxon"] == pytest.approx(wilcoxon(d["gmr"], d["greedy"]).pvalue)
+
+
+def test_the_jump_option_is_recorded_only_when_on():
+    from blindsearch.evaluate.plan import EvaluationConfig
+
+    off, on = EvaluationConfig(), EvaluationConfig(jump_bayes_factor=20.0)
+    # off: the configuration (and the digest --resume checks) of evaluations made before
+    # the option; on: recorded, and a different evaluation
+    assert "jump_bayes_factor" not in off.to_dict() and off.digest() != on.digest()
+    assert EvaluationConfig.from_dict(on.to_dict()) == on
+    assert EvaluationConfig.from_dict(off.to_dict()) == off

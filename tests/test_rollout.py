@@ -80,6 +80,11 @@ def test_cli_rollout_runs_and_rejects_bad_input(tmp_path, capsys):
                  "--start", "0,0,0"]) == 2
     # a model path that does not exist
     assert main(["rollout", str(tmp_path / "nope"), "--out", str(tmp_path / "z")]) == 2
+    # the jump trigger's factor: 0 (off) or above 1
+    capsys.readouterr()
+    assert main(["rollout", "--controller", "greedy", "--out", str(tmp_path / "j"),
+                 "--jump-bayes-factor", "0.5"]) == 2
+    assert "--jump-bayes-factor" in capsys.readouterr().err
     # --u-floor: auto, none or a number in [0, 1]; anything else is bad input (exit 2)
     for bad in ("1.5", "max"):
         with pytest.raises(SystemExit) as e:

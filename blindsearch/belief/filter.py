@@ -53,6 +53,7 @@ import functools
 from typing import Any
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from blindsearch.belief.em import component_logpdf, labelled_moments
 from blindsearch.belief.kernels import KERNELS, jitter_matrix
@@ -60,6 +61,11 @@ from blindsearch.belief.models import WALL_TOLERANCE, TouchModel, wall_loglik, w
 from blindsearch.belief.proposal import feature_pool, solids_shell
 from blindsearch.belief.resampling import Resampler, get_resampler
 from blindsearch.scene import Box, Scene, StartRegion
+
+_NEVER = np.iinfo(np.int64).min // 2
+"""The re-draw step of a particle that was never re-drawn."""
+CLOUD_SIGMA = 0.005
+"""Kernel sd (m) of the old particles' share of a jump-test regeneration's proposal."""
 
 
 def _logsumexp(a: np.ndarray) -> float:
@@ -198,6 +204,20 @@ class ParticleFilter:
         after each regeneration.
     regenerate_factor : int
         Candidates per particle at a regeneration (default 10).
+    jump_bayes_factor : float
+        Also regenerate when the last ``jump_window`` observations favour "the hand
+        jumped" over "it did not" by more than this factor (default 0: off, the filter as
+        it was before the option, bit for bit). The particles descended from a uniform
+        re-draw carry the filter's own posterior probability that the hand jumped at some
+        point; the factor is the change of its odds over the window. While the hand moves
+        through the air the re-drawn particles spread over all of it (every position in
+        the air explains "air"); when contact then builds up over several steps, none of
+        them surprising enough for the predictive trigger, the few of them that happen to
+        lie near a surface take the whole weight and become the belief (docs/belief.md,
+        "Gradual contact"). The regeneration instead weighs candidates from everywhere the
+        touch allows by the whole remembered history, jump terms included.
+    jump_window : int
+        Steps over which the odds change is measured (default 10: 0.2 s at 50 Hz).
     pool_cell : float
         Cell of the feature proposal the candidates are drawn from (m, default 0.0025).
     bound_tolerance : float
@@ -216,7 +236,8 @@ class ParticleFilter:
                  degeneracy_threshold: float = 0.1, redraw_pool: int = 200,
                  history: int = 400, history_spacing: float = 0.005, move_history: int = 0,
                  regenerate_threshold: float = 0.25, regenerate_factor: int = 10,
-                 regenerate_window: int = 1,
+                 regenerate_window: int = 1, jump_bayes_factor: float = 0.0,
+                 jump_window: int = 10,
                  pool_cell: float = 0.0025, bound_tolerance: float = WALL_TOLERANCE):
         if n_particles < 2:
             raise ValueError("n_particles must be at least 2")
@@ -258,6 +279,8 @@ class ParticleFilter:
             raise ValueError("regenerate_threshold must be in [0, 1], regenerate_factor >= 1")
         if regenerate_window < 1:
             raise ValueError("regenerate_window must be >= 1")
+        if not (jump_bayes_factor == 0.0 or jump_bayes_factor > 1.0) or jump_window < 1:
+            raise ValueError("jump_bayes_factor must be 0 (off) or above 1, jump_window >= 1")
         if not pool_cell > 0:
             raise ValueError("pool_cell must be positive")
         self.history = int(history)
@@ -266,6 +289,8 @@ class ParticleFilter:
         self.regenerate_threshold = float(regenerate_threshold)
         self.regenerate_factor = int(regenerate_factor)
         self.regenerate_window = int(regenerate_window)
+        self.jump_bayes_factor = float(jump_bayes_factor)
+        self.jump_window = int(jump_window)
         self.pool_cell = float(pool_cell)
         self._shell: tuple[Box | None, float] | None = None
         self.reset(init)
@@ -274,6 +299,9 @@ class ParticleFilter:
     def reset(self, init: Box | StartRegion | np.ndarray | None = None) -> None:
         """Start again from ``init`` (see the class docstring), equal weights."""
         self._x = initial_particles(self.scene, self.n, self.rng, init)
+        self._born = np.full(self.n, _NEVER)  # the step each particle was re-drawn at
+        self.jump_share = 0.0  # posterior weight of the particles descended from re-draws
+        self._jump_log_odds: list[float] = []  # its log-odds after each recent update
         self._logw = np.full(self.n, -np.log(self.n))
         self._w: np.ndarray | None = None
         self._clusters: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -287,6 +315,7 @@ class ParticleFilter:
         self.ess_observed = float(self.n)
         self.regenerated = False
         self.n_regenerate = 0
+        self.n_jump = 0  # regenerations the jump test triggered (jump_bayes_factor)
         self.log_evidence = 0.0
         self.predictive = 1.0
         self._recent_log_pred: list[float] = []  # since the last regeneration, the window's
@@ -409,6 +438,7 @@ class ParticleFilter:
             logw[idx] = np.log(self.uniform_fraction / m)
             self._x[idx] = sample_uniform_feasible(self.scene, self.scene.workspace, m,
                                                    self.rng)
+            self._born[idx] = self.n_steps + 1  # the update about to come counts it
             self._set_logw(logw)
             self._redrawn = idx
 
@@ -449,6 +479,17 @@ class ParticleFilter:
             # infeasible last step) while the weighted ones have just become impossible:
             # the posterior is 0/0 (normalising gave NaN weights), the belief is wrong.
             degenerate = not np.max(logw) > -np.inf
+        jumped = False
+        drawn = self._born > _NEVER if self.jump_bayes_factor > 0 else None
+        if drawn is not None and not degenerate and drawn.any():
+            # (Without a re-drawn particle the jump is not represented: nothing to test;
+            # its odds from zero to the first re-draws' share would look like evidence.)
+            self.jump_share = float(np.exp(_logsumexp(logw[drawn]) - _logsumexp(logw)))
+            q = min(max(self.jump_share, 1e-9), 1.0 - 1e-9)
+            odds = self._jump_log_odds
+            odds.append(float(np.log(q / (1.0 - q))))
+            del odds[:-(self.jump_window + 1)]
+            jumped = odds[-1] - min(odds) > float(np.log(self.jump_bayes_factor))
         # The predictive likelihood of z, sum w p(z | x): how well the belief expected it.
         log_pred = _logsumexp(logw) if not degenerate else self.model.log_floor
         self.predictive = float(np.exp(log_pred))
@@ -459,10 +500,12 @@ class ParticleFilter:
         recent.append(float(log_pred))
         del recent[:-self.regenerate_window]
         regenerate = self.regenerate_threshold > 0 and (
-            degenerate or float(np.exp(sum(recent))) < self.regenerate_threshold)
+            degenerate or jumped or float(np.exp(sum(recent))) < self.regenerate_threshold)
         if regenerate:
             recent.clear()
-            self._regenerate(z)
+            self._jump_log_odds.clear()
+            self.n_jump += jumped
+            self._regenerate(z, cloud=jumped)
         else:
             if degenerate:
                 # Nobody explains the observation: the belief is wrong.
@@ -581,7 +624,7 @@ class ParticleFilter:
         vol = max(float(np.prod(box.hi - box.lo)), 1e-12)
         return np.where(inside & self.scene.feasible(points), -np.log(vol), -np.inf)
 
-    def _regenerate(self, z: np.ndarray) -> None:
+    def _regenerate(self, z: np.ndarray, cloud: bool = False) -> None:
         """Draw a new particle set from the posterior as the history gives it.
 
         Called when the observation surprised the belief (its predictive likelihood
@@ -593,10 +636,21 @@ class ParticleFilter:
         observation and by :meth:`posterior_logdensity` over the proposal's density, and N
         particles are resampled from them and moved. The old particles are not used: the
         history holds what they knew (to ``history`` checkpoints back).
+
+        ``cloud`` (the jump test's regeneration): N more candidates are drawn around the
+        old particles (resampled, plus N(0, (5 mm)^2 I)), the proposal is the mixture of
+        the two, each candidate weighted by its density (the deterministic-mixture
+        estimator). A belief that was right is concentrated where the pool's candidates
+        are thin (a 1 cm blob gets two of the 10,000 spread over the table's contact
+        shell, or none), and its "no jump" term, most of the posterior, was lost with
+        them: the regenerated belief was 28 cm off in 19 of 20 seeds of a right belief
+        slowing onto the table.
         """
         m = self.regenerate_factor * self.n
         pool = feature_pool(self.scene, self.pool_cell)
         cand, log_q = pool.sample(z, m, self.rng)
+        if cloud:
+            cand, log_q = self._with_cloud(pool, z, cand)
         ll = self._loglik(cand, z)
         keep = ll > self.log_degeneracy
         if not np.any(keep):
@@ -613,6 +667,7 @@ class ParticleFilter:
         # belief nothing now explains): the belief was wrong, start from the uniform one.
         w = np.exp(lw - _logsumexp(lw))
         self._x = cand
+        self._born = np.full(len(cand), _NEVER)
         self._w = w / w.sum()
         self._logw = np.log(np.maximum(self._w, 1e-300))
         # The candidates' ESS, on the scale of the N particles kept.
@@ -621,10 +676,34 @@ class ParticleFilter:
         self.n_regenerate += 1
         self._resample_move(z)
 
+    def _with_cloud(self, pool: Any, z: np.ndarray, cand: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """``cand`` and N draws around the current particles, and the log density of the
+        equal-count mixture of the pool's proposal and the particles' Gaussian kernel
+        density (:meth:`_regenerate`)."""
+        sigma = CLOUD_SIGMA
+        mc = self.n
+        idx = self._resample(self.weights, self.rng, mc)
+        cloud = self._x[idx] + self.rng.normal(0.0, sigma, size=(mc, 3))
+        pts = np.vstack([cand, cloud])
+        centres, counts = np.unique(idx, return_counts=True)
+        tree = cKDTree(self._x[centres])
+        q_cloud = np.zeros(len(pts))
+        norm = (2.0 * np.pi * sigma * sigma) ** -1.5 / mc
+        for i, nb in enumerate(tree.query_ball_point(pts, 5.0 * sigma)):
+            if nb:
+                d2 = np.sum((self._x[centres[nb]] - pts[i]) ** 2, axis=1)
+                q_cloud[i] = norm * float(counts[nb] @ np.exp(-0.5 * d2 / (sigma * sigma)))
+        q_pool = np.exp(pool.log_density(pts, pool.mixture(z)))
+        frac = len(cand) / len(pts)
+        with np.errstate(divide="ignore"):
+            return pts, np.log(frac * q_pool + (1.0 - frac) * q_cloud)
+
     def _restart_uniform(self, z: np.ndarray) -> None:
         """Start again from a uniform belief over the feasible workspace weighted by the
         observation ``z`` (equal weights if every new particle is impossible)."""
         self._x = sample_uniform_feasible(self.scene, self.scene.workspace, self.n, self.rng)
+        self._born = np.full(self.n, _NEVER)
         ll = self._loglik(self._x, z)
         self._set_logw(ll if np.any(np.isfinite(ll)) else np.zeros(self.n))
         self.ess_observed = self.ess
@@ -684,6 +763,7 @@ class ParticleFilter:
         factors, lab = self._jitter_factors()
         idx = self._resample(self.weights, self.rng, self.n)
         x = self._x[idx]
+        self._born = self._born[idx]
         lab = lab[idx] if len(factors) > 1 else lab[:self.n]
         if len(factors) == 1:
             b = factors[0]

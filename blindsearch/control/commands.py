@@ -145,6 +145,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="belief steps that may hold the belief GMM between refits while "
                         "the particles have not changed materially (default 4; 0 refits "
                         "at every step)")
+    p.add_argument("--jump-bayes-factor", type=float, default=0.0, metavar="F",
+                   help="also regenerate the belief when the last 10 steps favour 'the hand "
+                        "jumped' by more than F (default 0: off; docs/belief.md, 'Gradual "
+                        "contact')")
     p.add_argument("--kp", type=float, default=0.5, help="speed gain (1/s, default 0.5)")
     p.add_argument("--beta-min", type=float, default=0.01, help="min speed (m/s, 0.01)")
     p.add_argument("--beta-max", type=float, default=0.05, help="max speed (m/s, 0.05)")
@@ -210,6 +214,11 @@ def cmd_rollout(args: argparse.Namespace) -> int:
         tracker_params["filter"] = args.filter
     if args.summary_hold is not None:
         tracker_params["summary_hold"] = args.summary_hold
+    if not (args.jump_bayes_factor == 0 or args.jump_bayes_factor > 1):
+        raise BadInput(f"--jump-bayes-factor must be 0 (off) or above 1, got "
+                       f"{args.jump_bayes_factor}")
+    if args.jump_bayes_factor:
+        tracker_params["jump_bayes_factor"] = args.jump_bayes_factor
     if tracker_params:
         episode["tracker_params"] = tracker_params
     table = run_rollouts(str(args.model) if args.model is not None else None,

@@ -78,6 +78,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                      "refits while the particles have not changed "
                                      "materially (default %(default)s; 0 refits at every "
                                      "step)")
+    p.add_argument("--jump-bayes-factor", type=float, default=0.0, metavar="F",
+                   help="also regenerate the belief when the last 10 steps favour 'the hand "
+                        "jumped' by more than F (default 0: off; docs/belief.md, 'Gradual "
+                        "contact')")
     p.add_argument("--seed", type=int, default=0, help="root of every random choice")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--workers", "-j", type=int, default=None, metavar="W",
@@ -103,7 +107,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
         random_places=args.random_places, teleport_at=args.teleport_at,
         reflexes=args.reflexes, reference=args.reference_model is not None, arm=args.arm,
         seed=args.seed, time_budget=args.time_budget, n_particles=args.particles,
-        belief_every=args.belief_every, summary_hold=args.summary_hold)
+        belief_every=args.belief_every, summary_hold=args.summary_hold,
+        jump_bayes_factor=args.jump_bayes_factor)
     report = evaluate(args.model, args.out, config, reference_model=args.reference_model,
                       workers=args.workers, cluster=args.cluster, resume=args.resume,
                       demonstrations=args.demonstrations)

@@ -85,6 +85,7 @@ class EvaluationConfig:
     n_particles: int = 1000
     belief_every: int = 2
     summary_hold: int = ROBOT_SUMMARY_HOLD
+    jump_bayes_factor: float = 0.0
     scene: dict[str, Any] = field(default_factory=lambda: Scene.default().to_dict())
 
     def __post_init__(self) -> None:
@@ -128,10 +129,17 @@ class EvaluationConfig:
         if not isinstance(self.summary_hold, int) or self.summary_hold < 0:
             raise BadInput(f"must be a whole number >= 0, got {self.summary_hold!r}",
                            where="option --summary-hold")
+        if not (self.jump_bayes_factor == 0 or self.jump_bayes_factor > 1):
+            raise BadInput(f"must be 0 (off) or above 1, got {self.jump_bayes_factor}",
+                           where="option --jump-bayes-factor")
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["controllers"] = list(self.controllers)
+        if not self.jump_bayes_factor:
+            # off (the default): left out, so the plans and digests of evaluations made
+            # before the option stay what they were (and --resume keeps working on them)
+            del d["jump_bayes_factor"]
         return d
 
     @classmethod

@@ -49,6 +49,14 @@ def finite_or_none(v: Any) -> float | None:
     return v if math.isfinite(v) else None
 
 
+def _tracker_params(cfg: dict[str, Any]) -> dict[str, Any]:
+    """The belief tracker's settings an evaluation's configuration fixes."""
+    out: dict[str, Any] = {"summary_hold": cfg.get("summary_hold", 0)}
+    if cfg.get("jump_bayes_factor"):
+        out["jump_bayes_factor"] = float(cfg["jump_bayes_factor"])
+    return out
+
+
 def run_task(task: Task, shared: dict[str, Any]) -> dict[str, Any]:
     """Run one task; ``shared`` holds what every task of the evaluation has in common:
     ``config`` (:meth:`EvaluationConfig.to_dict`) and ``models`` (``{"model": path,
@@ -72,7 +80,7 @@ def run_task(task: Task, shared: dict[str, Any]) -> dict[str, Any]:
                       np.random.default_rng(seed), teleport=teleport, arm=cfg["arm"],
                       n_particles=cfg["n_particles"], init=init,
                       time_budget=cfg["time_budget"], belief_every=cfg["belief_every"],
-                      tracker_params={"summary_hold": cfg.get("summary_hold", 0)})
+                      tracker_params=_tracker_params(cfg))
     s, traj = res.summary, res.trajectory
     t = traj["t"].to_numpy()  # never empty: an episode runs at least one period
     u = np.interp(np.arange(0.0, t[-1] + 1e-9, U_STEP), t, traj["U"].to_numpy())
