@@ -123,7 +123,7 @@ def _false_belief_slow_contact():
 
 
 def test_a_false_belief_found_by_a_slow_contact_with_the_jump_trigger():
-    """The option the false-belief study measured (docs/belief.md, "Gradual contact"):
+    """The option the false-belief study measured (docs/belief.md, "The jump test"):
     regenerate once the last 10 steps favour "the hand jumped" 20 to 1. Against the exact
     grid filter from the same start box, whose posterior at the end is broad (the whole
     top, 23 cm spread). Measured over 20 seeds (21 Dec): with the trigger the spread ratio

@@ -34,7 +34,11 @@ One step is :meth:`ParticleFilter.predict` then :meth:`ParticleFilter.update`:
    contact rise over several steps): no single step is surprising enough, yet together
    they are, and the resamplings between them keep the few particles that happened to be
    low. It is not the default: in the closed loop it made false-belief recovery worse,
-   not better (docs/belief.md, "Gradual contact").
+   not better (docs/belief.md, "Gradual contact"). ``jump_bayes_factor`` F > 0 also
+   regenerates when the weight on particles descended from uniform re-draws grows by
+   odds F within ``jump_window`` steps (a false belief found by a gradual contact), from
+   a proposal that includes the old particles; an option too (docs/belief.md, "The jump
+   test").
 4. When ESS = 1 / sum w^2 falls below ``resample_threshold * N`` (default N/2) the
    particles are resampled (systematic by default; any
    :mod:`blindsearch.belief.resampling` scheme or callable) and moved: ``n_moves``
@@ -214,7 +218,7 @@ class ParticleFilter:
         the air explains "air"); when contact then builds up over several steps, none of
         them surprising enough for the predictive trigger, the few of them that happen to
         lie near a surface take the whole weight and become the belief (docs/belief.md,
-        "Gradual contact"). The regeneration instead weighs candidates from everywhere the
+        "The jump test"). The regeneration instead weighs candidates from everywhere the
         touch allows by the whole remembered history, jump terms included.
     jump_window : int
         Steps over which the odds change is measured (default 10: 0.2 s at 50 Hz).
@@ -643,8 +647,8 @@ class ParticleFilter:
         estimator). A belief that was right is concentrated where the pool's candidates
         are thin (a 1 cm blob gets two of the 10,000 spread over the table's contact
         shell, or none), and its "no jump" term, most of the posterior, was lost with
-        them: the regenerated belief was 28 cm off in 19 of 20 seeds of a right belief
-        slowing onto the table.
+        them: a right belief regenerated after a slow contact from the pool alone was
+        within 1 cm in 12 of 20 seeds (up to 32 cm off), with its own candidates in 20.
         """
         m = self.regenerate_factor * self.n
         pool = feature_pool(self.scene, self.pool_cell)

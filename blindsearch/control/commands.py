@@ -147,8 +147,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "at every step)")
     p.add_argument("--jump-bayes-factor", type=float, default=0.0, metavar="F",
                    help="also regenerate the belief when the last 10 steps favour 'the hand "
-                        "jumped' by more than F (default 0: off; docs/belief.md, 'Gradual "
-                        "contact')")
+                        "jumped' by more than F (default 0: off; docs/belief.md, 'The jump "
+                        "test')")
     p.add_argument("--kp", type=float, default=0.5, help="speed gain (1/s, default 0.5)")
     p.add_argument("--beta-min", type=float, default=0.01, help="min speed (m/s, 0.01)")
     p.add_argument("--beta-max", type=float, default=0.05, help="max speed (m/s, 0.05)")

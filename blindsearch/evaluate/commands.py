@@ -80,8 +80,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                      "step)")
     p.add_argument("--jump-bayes-factor", type=float, default=0.0, metavar="F",
                    help="also regenerate the belief when the last 10 steps favour 'the hand "
-                        "jumped' by more than F (default 0: off; docs/belief.md, 'Gradual "
-                        "contact')")
+                        "jumped' by more than F (default 0: off; docs/belief.md, 'The jump "
+                        "test')")
     p.add_argument("--seed", type=int, default=0, help="root of every random choice")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--workers", "-j", type=int, default=None, metavar="W",
