@@ -57,6 +57,12 @@ def within(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
             & (z >= lo[2]) & (z <= hi[2]))
 
 
+def _strictly_inside(s: np.ndarray) -> np.ndarray:
+    """(...) bool from inward distances ``s`` (..., 3): every one positive (inside a box,
+    not on its surface); ``np.all(s > 0, axis=-1)`` column by column."""
+    return (s[..., 0] > 0.0) & (s[..., 1] > 0.0) & (s[..., 2] > 0.0)
+
+
 def _sigmoid(x: np.ndarray) -> np.ndarray:
     # exp of a large negative number underflows to 0 harmlessly; clip avoids overflow warnings.
     return 1.0 / (1.0 + np.exp(-np.clip(x, -60.0, 60.0)))
@@ -346,8 +352,7 @@ class Scene:
         ok = self.in_workspace(pts)
         for b in self.boxes:
             # strictly inside a box: every inward distance positive (signed distance < 0)
-            s = b.inward(pts)
-            ok &= ~((s[..., 0] > 0.0) & (s[..., 1] > 0.0) & (s[..., 2] > 0.0))
+            ok &= ~_strictly_inside(b.inward(pts))
         return ok
 
     def goal_touched(self, points: np.ndarray) -> np.ndarray:
@@ -375,7 +380,7 @@ class Scene:
         for b in self.boxes:
             s = b.inward(pts)
             s0, s1, s2 = s[:, 0], s[:, 1], s[:, 2]
-            ok &= ~((s0 > 0.0) & (s1 > 0.0) & (s2 > 0.0))
+            ok &= ~_strictly_inside(s)
             # |min(s, 0)|, column by column: the same sums, in the same order, as
             # np.linalg.norm(np.minimum(s, 0), axis=-1) (2x faster at N = 1000).
             d = np.minimum(s0, 0.0)

@@ -64,12 +64,17 @@ from blindsearch.belief.kernels import KERNELS, jitter_matrix
 from blindsearch.belief.models import WALL_TOLERANCE, TouchModel, wall_loglik, walls
 from blindsearch.belief.proposal import feature_pool, solids_shell
 from blindsearch.belief.resampling import Resampler, get_resampler
-from blindsearch.scene import Box, Scene, StartRegion
+from blindsearch.scene import Box, Scene, StartRegion, within
 
 _NEVER = np.iinfo(np.int64).min // 2
 """The re-draw step of a particle that was never re-drawn."""
 CLOUD_SIGMA = 0.005
 """Kernel sd (m) of the old particles' share of a jump-test regeneration's proposal."""
+
+
+def jump_factor_ok(factor: float) -> bool:
+    """Whether ``factor`` is a valid ``jump_bayes_factor``: 0 (off) or above 1."""
+    return factor == 0.0 or factor > 1.0
 
 
 def _logsumexp(a: np.ndarray) -> float:
@@ -283,7 +288,7 @@ class ParticleFilter:
             raise ValueError("regenerate_threshold must be in [0, 1], regenerate_factor >= 1")
         if regenerate_window < 1:
             raise ValueError("regenerate_window must be >= 1")
-        if not (jump_bayes_factor == 0.0 or jump_bayes_factor > 1.0) or jump_window < 1:
+        if not jump_factor_ok(jump_bayes_factor) or jump_window < 1:
             raise ValueError("jump_bayes_factor must be 0 (off) or above 1, jump_window >= 1")
         if not pool_cell > 0:
             raise ValueError("pool_cell must be positive")
@@ -624,7 +629,7 @@ class ParticleFilter:
         _, v_f = self._redraw_proposal()
         if box is None:
             return np.where(self.scene.feasible(points), -np.log(v_f), -np.inf)
-        inside = np.all((points >= box.lo) & (points <= box.hi), axis=1)
+        inside = within(points, box.lo, box.hi)
         vol = max(float(np.prod(box.hi - box.lo)), 1e-12)
         return np.where(inside & self.scene.feasible(points), -np.log(vol), -np.inf)
 
@@ -751,7 +756,7 @@ class ParticleFilter:
         # density 1/V_F, the workspace box's 1/V_ws, the solids' box's 1/V_sh inside it.
         vq = m / n + (n_ws / n) * v_f / np.prod(ws.hi - ws.lo)
         if n_sh:
-            inside = np.all((pool >= shell.lo) & (pool <= shell.hi), axis=1)
+            inside = within(pool, shell.lo, shell.hi)
             vq = vq + (n_sh / n) * inside * v_f / np.prod(shell.hi - shell.lo)
         lw = pll - np.log(vq)
         log_z = _logsumexp(lw) - np.log(n)

@@ -214,7 +214,9 @@ def cmd_rollout(args: argparse.Namespace) -> int:
         tracker_params["filter"] = args.filter
     if args.summary_hold is not None:
         tracker_params["summary_hold"] = args.summary_hold
-    if not (args.jump_bayes_factor == 0 or args.jump_bayes_factor > 1):
+    from blindsearch.belief.filter import jump_factor_ok
+
+    if not jump_factor_ok(args.jump_bayes_factor):
         raise BadInput(f"--jump-bayes-factor must be 0 (off) or above 1, got "
                        f"{args.jump_bayes_factor}")
     if args.jump_bayes_factor:

@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from blindsearch.belief.filter import jump_factor_ok
 from blindsearch.control.loop import ROBOT_SUMMARY_HOLD
 from blindsearch.errors import BadInput
 from blindsearch.scene import Scene
@@ -129,7 +130,7 @@ class EvaluationConfig:
         if not isinstance(self.summary_hold, int) or self.summary_hold < 0:
             raise BadInput(f"must be a whole number >= 0, got {self.summary_hold!r}",
                            where="option --summary-hold")
-        if not (self.jump_bayes_factor == 0 or self.jump_bayes_factor > 1):
+        if not jump_factor_ok(self.jump_bayes_factor):
             raise BadInput(f"must be 0 (off) or above 1, got {self.jump_bayes_factor}",
                            where="option --jump-bayes-factor")
 
