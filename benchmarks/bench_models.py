@@ -95,6 +95,7 @@ def bench_single(model: PolicyModel, label: str) -> dict:
 
     rows = []
     medians: list[float] = []  # the direction-consistent rows' median repeat
+    calls, repeats = n_q // 4, 24  # short repeats: the best finds the unthrottled speed
     for case, xs, us in (("smooth belief", walk, walk_u), ("jumping belief", jump, jump_u)):
         dc = DirectionConsistentGMR(model, rng=np.random.default_rng(2))
         plain = PlainGMR(model)
@@ -108,12 +109,13 @@ def bench_single(model: PolicyModel, label: str) -> dict:
             i = st["i"] = (st["i"] + 1) % n_q
             plain.direction(xs[i], us[i])
 
-        w, c, med = per_call_stats(dc_step, n_q // 4, 24)
+        w, c, med = per_call_stats(dc_step, calls, repeats)
         medians.append(med)
         rows.append((f"DirectionConsistentGMR.direction, {case}", w, c))
-        rows.append((f"  (mode switches in those 5 x {n_q} steps: {dc.n_switches})", None, None))
+        rows.append((f"  (mode switches in those {repeats} x {calls} steps: {dc.n_switches})",
+                     None, None))
         dc.reset()
-        rows.append((f"PlainGMR.direction, {case}", *per_call(plain_step, n_q // 4, 24)))
+        rows.append((f"PlainGMR.direction, {case}", *per_call(plain_step, calls, repeats)))
     q = np.column_stack([jump, jump_u])
     st = {"i": 0}
 
@@ -139,7 +141,7 @@ def bench_single(model: PolicyModel, label: str) -> dict:
           f"{'PASS' if t_dc[0] <= 50e-6 else 'FAIL'}, CPU "
           f"{'PASS' if t_dc[1] <= 50e-6 else 'FAIL'}; load average after {loadavg()})\n")
     return {"dc_wall_us": t_dc[0] * 1e6, "dc_cpu_us": t_dc[1] * 1e6,
-            "dc_median_wall_us": medians[0] * 1e6,
+            "dc_median_wall_us": medians[0] * 1e6, "repeats": repeats, "calls": calls,
             "gmr_wall_us": t_gmr[0] * 1e6, "model": label}
 
 

@@ -252,7 +252,7 @@ def _output_to(log: Path) -> Iterator[None]:
             f.write(out.getvalue())
 
 
-def _alternate(log: Path, rounds: int, run: Callable[[Path | None], float]
+def _alternate(rounds: int, run: Callable[[Path | None], float]
                ) -> tuple[list[float], list[float]]:
     """``run(tree)`` for this commit (tree None) and the baseline, alternated ``rounds``
     times, the baseline first in odd rounds: (ours, baseline) costs."""
@@ -401,7 +401,7 @@ def g_reconstruct(quick: bool, log: Path) -> dict[str, Measured]:
                                )["cpu_ms_per_step"]
 
             cost(None)  # writes the dataset; warm caches
-            ours, base = _alternate(log, 2, cost)
+            ours, base = _alternate(2, cost)
         extra["reconstruct_vs_baseline"] = _vs_baseline(
             ours, base, "ms CPU a step", f"{n_ab} scripted demonstrations, 2 workers")
     setting = (f"{big['episodes']} demonstrations, {big['steps']} steps, 2 workers, "
@@ -428,11 +428,12 @@ def g_gmr(quick: bool, log: Path) -> dict[str, Measured]:
         single = b.bench_single(model, label)
         batch = b.bench_batch(model, label, 20_000 if quick else 100_000)
     return {
-        "dcgmr_query_50us": Measured(single["dc_wall_us"], f"{single['dc_wall_us']:.1f} us",
-                                     f"{label}, smooth belief, best of 24 repeats of 1024 "
-                                     f"queries (median {single['dc_median_wall_us']:.1f} us: "
-                                     f"the machine's drift); CPU {single['dc_cpu_us']:.1f} us"
-                                     f"; gmr predict {single['gmr_wall_us']:.0f} us"),
+        "dcgmr_query_50us": Measured(
+            single["dc_wall_us"], f"{single['dc_wall_us']:.1f} us",
+            f"{label}, smooth belief, best of {single['repeats']} repeats of "
+            f"{single['calls']} queries (median {single['dc_median_wall_us']:.1f} us: the "
+            f"machine's drift); CPU {single['dc_cpu_us']:.1f} us; gmr predict "
+            f"{single['gmr_wall_us']:.0f} us"),
         "batched_gmr_3x_gmr": Measured(
             batch["ratio"] if batch["equal"] else float("nan"),
             f"{batch['ratio']:.1f}x" + ("" if batch["equal"] else " (results differ)"),
@@ -467,7 +468,7 @@ def g_fit(quick: bool, log: Path) -> dict[str, Measured]:
                                "--k-max", str(k_ab), "--json", str(out), json_file=out,
                                tree=tree)["wall_s"]
 
-            ours, base = _alternate(log, 2, wall)
+            ours, base = _alternate(2, wall)
         extra["fit_vs_baseline"] = _vs_baseline(
             ours, base, "s wall", f"{n_ab} synthetic triples, K = 1..{k_ab}, 2 workers")
     return {

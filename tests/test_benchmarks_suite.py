@@ -93,7 +93,7 @@ def test_the_baseline_runs_from_its_own_worktree_and_alternates(monkeypatch):
         assert Path(out.strip()).resolve().is_relative_to(tree.resolve())
         monkeypatch.setattr(suite, "BASELINE", (tree, sha))
         calls = []
-        ours, base = suite._alternate(Path("unused"), 2, lambda t: calls.append(t) or len(calls))
+        ours, base = suite._alternate(2, lambda t: calls.append(t) or len(calls))
         assert calls == [None, tree, tree, None]  # alternated, the order swapped each round
         assert ours == [1, 4] and base == [2, 3]
         m = suite._vs_baseline([2.0, 2.0], [3.0, 3.0], "s", "what")
