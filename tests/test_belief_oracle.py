@@ -107,7 +107,9 @@ def _false_belief_slow_contact():
     """A belief that is right (started at the hand, in the air over the table) while the
     hand moves 10 cm through the air; the hand is then moved unseen into the air 2 cm
     over the table near the -x-y corner and comes down slowly (0.4 mm a frame, as the WAM
-    slows onto the table), then slides 10 cm +x: the teleport study's failing case."""
+    slows onto the table), then slides 10 cm +x: the teleport study's failing case.
+    Returns the path, the displacements and noise the filters are told, and the index of
+    the first point after the move."""
     from blindsearch.belief.scripted import polyline
 
     z = SCENE.table_top + 0.004
@@ -119,7 +121,7 @@ def _false_belief_slow_contact():
     d[len(before) - 1] = 0.0  # the move the filter is not told about
     noise = np.maximum(0.2 * np.linalg.norm(d, axis=1), 1e-5)
     noise[len(before) - 1] = 1e-5
-    return truth, d, noise
+    return truth, d, noise, len(before)
 
 
 def test_a_false_belief_found_by_a_slow_contact_with_the_jump_trigger():
@@ -132,7 +134,7 @@ def test_a_false_belief_found_by_a_slow_contact_with_the_jump_trigger():
     within 2 cm): the few re-drawn particles that happened to lie low became the belief."""
     from blindsearch.scene import Box
 
-    truth, d, noise = _false_belief_slow_contact()
+    truth, d, noise, _ = _false_belief_slow_contact()
     init = Box(tuple(truth[0]), (0.01, 0.01, 0.01))
     z = SCENE.sensation(truth)
     g = GridFilter(SCENE, 0.005, init=init)
@@ -171,8 +173,7 @@ def _right_belief_after_slow_contact(seed):
     point): the same slow contact and slide, with the jump trigger on."""
     from blindsearch.scene import Box
 
-    truth, d, noise = _false_belief_slow_contact()
-    k = int(np.flatnonzero(np.all(d == 0.0, axis=1))[0]) + 1  # the first point after it
+    truth, d, noise, k = _false_belief_slow_contact()
     truth, d, noise = truth[k:], d[k:], noise[k:]
     z = SCENE.sensation(truth)
     tr = BeliefTracker(SCENE, 1000, np.random.default_rng(seed),
