@@ -375,7 +375,7 @@ class Scene:
         if pts.shape[-1] != 3:
             raise ValueError(f"points must have shape (N, 3), got {pts.shape}")
         best_d = None
-        best_b = None
+        best_s = None
         ok = self.in_workspace(pts)
         for b in self.boxes:
             s = b.inward(pts)
@@ -392,13 +392,15 @@ class Scene:
             m *= m
             d += m
             np.sqrt(d, out=d)
-            near = _sigmoid((self.feature_radius - s) / self.feature_width)
             if best_d is None:
-                best_d, best_b = d, near
+                best_d, best_s = d, s
             else:
                 closer = d < best_d
                 best_d = np.where(closer, d, best_d)
-                best_b = np.where(closer[:, None], near, best_b)
+                best_s = np.where(closer[:, None], s, best_s)
+        # The nearest box's feature nearness (elementwise, so the same as choosing among
+        # every box's: one sigmoid instead of one a box).
+        best_b = _sigmoid((self.feature_radius - best_s) / self.feature_width)
         contact = _sigmoid((self.contact_distance - best_d) / self.contact_width)
         # b1 >= b2 >= b3 of each row, by selection (exactly a sort, 3x cheaper): only the
         # middle and the smallest enter the sensation.

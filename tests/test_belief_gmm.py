@@ -11,7 +11,7 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 
 from blindsearch.belief import fit_belief_gmm
-from blindsearch.belief.em import component_logpdf, weighted_em
+from blindsearch.belief.em import component_logpdf, labelled_moments, weighted_em
 from blindsearch.belief.linalg3 import (
     SYM3_IU,
     det3,
@@ -19,7 +19,12 @@ from blindsearch.belief.linalg3 import (
     sym3_cofactors,
     sym3_quadform,
 )
-from blindsearch.belief.meanshift import weighted_mean_shift
+from blindsearch.belief.meanshift import (
+    _first_of_each,
+    cell_keys,
+    grid_keys,
+    weighted_mean_shift,
+)
 
 
 def test_closed_form_3x3():
@@ -269,3 +274,60 @@ def test_tracker_passes_its_gmm_settings_to_the_summary():
     # summaries: the Gaussian one caps its modes differently in a belief spread in the air.
     np.testing.assert_array_equal(a.particles, b.particles)
     assert np.isfinite(sb.U) and sb.U != sa.U
+
+
+def _labelled_moments_by_column(x, w, lab, k):
+    """The hard-assignment moments one bincount a column: what labelled_moments' stacked
+    bincounts must reproduce to the bit."""
+    wk = np.bincount(lab, weights=w, minlength=k)
+    safe = np.maximum(wk, 1e-300)
+    mu = np.stack([np.bincount(lab, weights=w * x[:, a], minlength=k) for a in range(3)],
+                  axis=1) / safe[:, None]
+    d = x - mu[lab]
+    cov = np.empty((k, 3, 3))
+    for a in range(3):
+        for b in range(a, 3):
+            cov[:, a, b] = cov[:, b, a] = np.bincount(lab, weights=w * d[:, a] * d[:, b],
+                                                      minlength=k) / safe
+    return wk, mu, cov
+
+
+@pytest.mark.parametrize("k", [1, 3, 40])
+def test_labelled_moments_are_the_per_column_bincounts_to_the_bit(k):
+    rng = np.random.default_rng(k)
+    x = rng.normal(size=(500, 3)) * [0.3, 0.2, 0.01] + [0.1, -0.2, 0.05]
+    w = rng.random(500)
+    w /= w.sum()
+    lab = rng.integers(0, k + 2, 500) % k  # some labels more often, none may be empty
+    if k > 1:
+        lab[lab == k - 1] = 0  # an empty label: mass 0, mean and covariance 0
+    for got, want in zip(labelled_moments(x, w, lab, k), _labelled_moments_by_column(x, w, lab, k),
+                         strict=True):
+        assert np.array_equal(got, want)
+
+
+def test_cell_keys_label_cells_as_grid_keys_do():
+    rng = np.random.default_rng(0)
+    for scale in (0.05, 1e3, 1e7):  # the last one beyond the radix: grid_keys' own path
+        cells = np.floor(rng.normal(size=(400, 3)) * scale / 0.02)
+        cells[::7] = cells[3]  # repeated cells
+        want = np.unique(grid_keys(cells.astype(np.int64)), return_inverse=True,
+                         return_index=True)
+        got = np.unique(cell_keys(cells), return_inverse=True, return_index=True)
+        assert np.array_equal(got[1], want[1]) and np.array_equal(got[2], want[2])
+
+
+def test_first_of_each_cell_is_numpy_unique_first_index():
+    rng = np.random.default_rng(1)
+    thr = 0.02
+    for n_same in (0, 10):
+        s = rng.normal(size=(60, 3)) * 0.5
+        s[10:10 + n_same] = s[0] + 1e-4  # seeds in the first one's cell
+        _, first = np.unique(grid_keys(np.round(s / thr).astype(np.int64)),
+                             return_index=True)
+        got = _first_of_each(s, thr)
+        if len(first) == len(s):
+            assert got is None
+        else:
+            assert np.array_equal(got, np.sort(first))
+    assert n_same and got is not None and len(got) <= 60 - n_same

@@ -72,18 +72,36 @@ def labelled_moments(x: np.ndarray, w: np.ndarray, lab: np.ndarray, k: int
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-label weighted mass (K,), mean (K, 3) and covariance (K, 3, 3) of points ``x``
     (N, 3) with weights ``w`` (N,) and labels ``lab`` in [0, k) (empty labels: mass 0,
-    mean and covariance 0): the hard-assignment M-step, by ``bincount``."""
-    wk = np.bincount(lab, weights=w, minlength=k)
+    mean and covariance 0): the hard-assignment M-step, by ``bincount``.
+
+    Each pass is one ``bincount`` over the stacked columns (label + k * column): it adds
+    every bin's terms in the particles' order, as one call per column would.
+    """
+    n = len(lab)
+    wx = np.empty((4, n))
+    wx[0] = w
+    np.multiply(x.T, w, out=wx[1:])
+    sums = _column_bincount(lab, wx, k)
+    wk = sums[0]
     safe = np.maximum(wk, 1e-300)
-    mu = np.stack([np.bincount(lab, weights=w * x[:, a], minlength=k) for a in range(3)],
-                  axis=1) / safe[:, None]
-    d = x - mu[lab]
+    mu = sums[1:].T / safe[:, None]
+    d = (x - np.take(mu, lab, axis=0)).T  # a third of mu[lab]'s time
+    wd = w * d
+    prod = np.empty((6, n))
+    np.multiply(wd[SYM3_IU[0]], d[SYM3_IU[1]], out=prod)
+    c6 = _column_bincount(lab, prod, k) / safe
     cov = np.empty((k, 3, 3))
-    for a in range(3):
-        for b in range(a, 3):
-            cov[:, a, b] = cov[:, b, a] = np.bincount(lab, weights=w * d[:, a] * d[:, b],
-                                                      minlength=k) / safe
+    cov[:, SYM3_IU[0], SYM3_IU[1]] = c6.T
+    cov[:, SYM3_IU[1], SYM3_IU[0]] = c6.T
     return wk, mu, cov
+
+
+def _column_bincount(lab: np.ndarray, rows: np.ndarray, k: int) -> np.ndarray:
+    """(R, k): ``np.bincount(lab, weights=rows[r], minlength=k)`` for every row r, in one
+    call."""
+    r = len(rows)
+    idx = (lab[None, :] + k * np.arange(r)[:, None]).ravel()
+    return np.bincount(idx, weights=rows.ravel(), minlength=r * k).reshape(r, k)
 
 
 def weighted_em(x: np.ndarray, sample_weights: np.ndarray, weights: np.ndarray,

@@ -598,29 +598,38 @@ class ParticleFilter:
         log_u = -np.log(v_f)
         floor = self.model.log_floor
         total = np.full(n, -np.inf)
-        cum = np.zeros(n)
+        # The candidates still in the race, compacted (their points, running sums and
+        # totals), written back to ``total`` as they drop out.
         alive = np.arange(n)
+        p_a = pts
+        cum_a = np.zeros(n)
+        tot_a = np.full(n, -np.inf)
         for j in range(len(self._hist_z) - 1, -1, -1):
             if len(alive) == 0:
                 break
             # A jump between checkpoint j - 1 and j, then nothing after it: steps since j.
             s_j = self._hist_steps[j]
             s_prev = self._hist_steps[j - 1] if j > 0 else 0
-            back = pts[alive] - (self._cum - self._hist_cum[j])
-            cum[alive] += np.maximum(self.model.loglik(back, self._hist_z[j]), floor)
+            back = p_a - (self._cum - self._hist_cum[j])
+            cum_a += np.maximum(self.model.loglik(back, self._hist_z[j]), floor)
+            c_u = cum_a + log_u
             if eps > 0:
                 log_jump = (np.log(-np.expm1((s_j - s_prev) * log_keep))
                             + (self.n_steps - s_j) * log_keep)
                 ev = self._hist_evidence[j - 1] if j > 0 else 0.0
-                total[alive] = np.logaddexp(total[alive], log_jump + ev + log_u + cum[alive])
-            best = np.max(np.maximum(total[alive], cum[alive] + log_u))
-            alive = alive[cum[alive] + log_u > best - 30.0]
+                tot_a = np.logaddexp(tot_a, log_jump + ev + log_u + cum_a)
+            best = np.max(np.maximum(tot_a, c_u))
+            stay = c_u > best - 30.0
+            if not stay.all():
+                total[alive[~stay]] = tot_a[~stay]
+                alive, cum_a, tot_a = alive[stay], cum_a[stay], tot_a[stay]
+                p_a = np.compress(stay, p_a, axis=0)
         # No jump since the path's start: the initial belief there.
         if len(alive):
-            start = pts[alive] - self._cum
+            start = p_a - self._cum
             log_p0 = self._log_prior0(start) if not self._history_truncated else log_u
-            total[alive] = np.logaddexp(total[alive],
-                                        self.n_steps * log_keep + cum[alive] + log_p0)
+            tot_a = np.logaddexp(tot_a, self.n_steps * log_keep + cum_a + log_p0)
+        total[alive] = tot_a
         return total
 
     def _log_prior0(self, points: np.ndarray) -> np.ndarray:
@@ -664,14 +673,14 @@ class ParticleFilter:
         keep = ll > self.log_degeneracy
         if not np.any(keep):
             keep = np.isfinite(ll)
-        cand, lw = cand[keep], ll[keep] - log_q[keep]
+        cand, lw = np.compress(keep, cand, axis=0), ll[keep] - log_q[keep]
         if len(cand) == 0:  # nothing at all explains it
             self._restart_uniform(z)
             return
         hist = lw + self.posterior_logdensity(cand)
         ok = np.isfinite(hist)
         if np.any(ok):
-            cand, lw = cand[ok], hist[ok]
+            cand, lw = np.compress(ok, cand, axis=0), hist[ok]
         # else the model rules out every candidate (no uniform component and an initial
         # belief nothing now explains): the belief was wrong, start from the uniform one.
         w = np.exp(lw - _logsumexp(lw))
@@ -771,7 +780,8 @@ class ParticleFilter:
     def _resample_move(self, z: np.ndarray) -> None:
         factors, lab = self._jitter_factors()
         idx = self._resample(self.weights, self.rng, self.n)
-        x = self._x[idx]
+        # np.take / np.compress: a third of the time of x[idx] / x[mask] on (N, 3) rows.
+        x = np.take(self._x, idx, axis=0)
         self._born = self._born[idx]
         lab = lab[idx] if len(factors) > 1 else lab[:self.n]
         if len(factors) == 1:
@@ -780,7 +790,7 @@ class ParticleFilter:
             def jitter() -> np.ndarray:
                 return self._kernel_sample(self.n, 3, self.rng) @ b.T
         else:
-            bl = factors[lab]
+            bl = np.take(factors, lab, axis=0)
 
             def jitter() -> np.ndarray:
                 return np.einsum("nij,nj->ni", bl, self._kernel_sample(self.n, 3, self.rng))
@@ -801,11 +811,11 @@ class ParticleFilter:
                     # factor of the target, is scored only for proposals the current
                     # likelihood accepted; the chain's target is their product.
                     i = np.flatnonzero(acc)
-                    hlp = self.history_loglik(prop[i], self.move_history)
+                    hlp = self.history_loglik(np.take(prop, i, axis=0), self.move_history)
                     ok = np.log(self.rng.random(len(i))) < hlp - hl[i]
                     acc[i[~ok]] = False
                     hl[i[ok]] = hlp[ok]
-                x[acc] = prop[acc]
+                np.copyto(x, prop, where=acc[:, None])
                 ll[acc] = llp[acc]
                 accepted += int(acc.sum())
             self.acceptance = accepted / (self.n * self.n_moves)

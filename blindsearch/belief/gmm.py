@@ -84,7 +84,7 @@ import numpy as np
 from scipy.spatial.distance import cdist
 
 from blindsearch.belief.em import labelled_moments, weighted_em
-from blindsearch.belief.meanshift import grid_keys, merge_points, weighted_mean_shift
+from blindsearch.belief.meanshift import cell_keys, merge_points, weighted_mean_shift
 
 DEFAULT_BANDWIDTH = 0.03
 """Mean-shift bandwidth (m): the Gaussian kernel's standard deviation; above the filter's
@@ -256,7 +256,8 @@ def fit_belief_mixture(particles: np.ndarray, weights: np.ndarray,
         raise ValueError("weights must be finite and non-negative with a positive sum")
     flat = kernel == "flat"
     keep = w > (prune * w.sum() / len(w) if flat else 1e-9 * w.max())
-    x, w = x[keep], w[keep] / w[keep].sum()
+    # np.compress: a third of the time of x[keep] on (N, 3) rows.
+    x, w = np.compress(keep, x, axis=0), w[keep] / w[keep].sum()
     radius = FLAT_RADIUS * bandwidth
     mr = radius if merge_radius is None else float(merge_radius)
     prev = None
@@ -392,7 +393,7 @@ def _gaussian_modes(x: np.ndarray, w: np.ndarray, bandwidth: float, merge_radius
 
 def _cells(x: np.ndarray, side: float) -> tuple[np.ndarray, int]:
     """Each point's cube label in [0, k) and the number k of occupied cubes."""
-    _, lab = np.unique(grid_keys(np.floor(x / side).astype(np.int64)), return_inverse=True)
+    _, lab = np.unique(cell_keys(np.floor(x / side)), return_inverse=True)
     return lab, int(lab.max()) + 1
 
 

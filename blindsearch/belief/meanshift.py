@@ -52,6 +52,43 @@ def grid_keys(cells: np.ndarray) -> np.ndarray:
     return (c[:, 0] * span[1] + c[:, 1]) * span[2] + c[:, 2]
 
 
+_RADIX_LIMIT = 2.0 ** 16
+_RADIX = np.array([2.0 ** 34, 2.0 ** 17, 1.0])
+
+
+def cell_keys(cells: np.ndarray) -> np.ndarray:
+    """One key per row of integer-valued grid coordinates ``cells`` (N, 3), float or int:
+    equal rows, equal keys, ordered as the rows are lexicographically (so ``np.unique``
+    labels them as it labels :func:`grid_keys`' keys).
+
+    Coordinates below 2^16 in magnitude (a 2 cm grid over 1.3 km) are weighted by powers
+    of 2^17 in one dot product, exact in float64 (below 2^51): a third of the calls of
+    :func:`grid_keys`, which takes the rest.
+    """
+    c = np.asarray(cells)
+    if c.dtype.kind == "f" and (len(c) == 0 or float(np.abs(c).max()) < _RADIX_LIMIT):
+        return c @ _RADIX
+    return grid_keys(c.astype(np.int64))
+
+
+def _first_of_each(s: np.ndarray, thr: float) -> np.ndarray | None:
+    """Indices (ascending) of the first row of ``s`` in each grid cell of side ``thr``
+    (``np.round(s / thr)``), or None when no two rows share a cell: what
+    ``np.unique(keys, return_index=True)`` and a sort give (the same stable sort of the
+    same keys, the first of each run of equal keys), in fewer calls."""
+    key = cell_keys(np.round(s / thr))
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    new = np.empty(len(ks), dtype=bool)
+    new[:1] = True
+    np.not_equal(ks[1:], ks[:-1], out=new[1:])
+    if new.all():
+        return None
+    first = order[new]
+    first.sort()
+    return first
+
+
 def kernel_moments(points: np.ndarray, weights: np.ndarray, bandwidth: float,
                    kernel: str = "gaussian") -> Callable[[np.ndarray], np.ndarray]:
     """``moments(s)`` -> (S, 4): ``sum_i w_i k(|x_i - s|) x_i`` and ``sum_i w_i k(.)`` at
@@ -138,7 +175,7 @@ def weighted_mean_shift(points: np.ndarray, weights: np.ndarray, seeds: np.ndarr
         idx = np.flatnonzero(active)
         if not len(idx):
             break
-        sa = s[idx]
+        sa = np.take(s, idx, axis=0)
         mom = moments(sa)
         den = mom[:, 3:]
         new = np.divide(mom[:, :3], den, out=sa.copy(), where=den > 0)
@@ -151,10 +188,8 @@ def weighted_mean_shift(points: np.ndarray, weights: np.ndarray, seeds: np.ndarr
             # Seeds that met (to within the stopping distance) follow the same path
             # from here: keep one (with a few seeds left the check costs more than it
             # saves; the final suppression merges what is left).
-            _, first = np.unique(grid_keys(np.round(s / thr).astype(np.int64)),
-                                 return_index=True)
-            if len(first) < len(s):
-                first.sort()
+            first = _first_of_each(s, thr)
+            if first is not None:
                 s, active = s[first], active[first]
     dens = moments(s)[:, 3]
     keep = dens > 0
