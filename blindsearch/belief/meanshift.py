@@ -109,11 +109,11 @@ def kernel_moments(points: np.ndarray, weights: np.ndarray, bandwidth: float,
     xw[:, 3] = w
 
     def moments(q: np.ndarray) -> np.ndarray:
-        s = np.asarray(q, dtype=float) - center
-        sa = np.empty((len(s), 5))
-        sa[:, :3] = s
+        sa = np.empty((len(q), 5))
+        s = sa[:, :3]
+        np.subtract(q, center, out=s)
         sa[:, 3] = 1.0
-        sa[:, 4] = np.einsum("ij,ij->i", s, s)
+        np.einsum("ij,ij->i", s, s, out=sa[:, 4])
         t = sa @ xa  # c |s - x|^2
         if kernel == "gaussian":
             np.minimum(t, 0.0, out=t)
