@@ -23,7 +23,11 @@ Usage::
 
     python benchmarks/bench_loop.py [--model DIR] [--seconds 20] [--runs-per-region 1]
         [--belief-every 1,2,4] [--controllers gmr,greedy] [--profile OUT.prof]
-        [--gmm JSON]
+        [--gmm JSON] [--json]
+
+``--json`` prints the totals of each controller, rate and hold as one JSON object, with a
+digest of every run's trajectory (its numeric columns): two commits whose loop gives the
+same results give the same digests (``python -m benchmarks --only loop --baseline REV``).
 
 ``--profile`` runs one gmr episode (front region, the first ``--belief-every`` rate) under
 cProfile instead and prints the 25 most expensive functions (cumulative and own time).
@@ -36,6 +40,7 @@ cost the model's source does not matter, its size K does).
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import time
@@ -93,9 +98,11 @@ def one_run(controller, scene, region, seed, n, belief_every, seconds, arm, gmm=
                       time_budget=seconds, belief_every=belief_every, tracker=tracker,
                       control_rate=CONTROL_RATE)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    traj = res.trajectory.select_dtypes("number").to_numpy(dtype=float)
     return {"sim": res.duration, "wall": wall, "cpu": cpu, "steps": res.summary["steps"],
             "physics": phys.t, "controller": ctrl.t, "filter": filt.t,
-            "gmm": belief.t - filt.t, "reached": res.reached, "held": tracker.n_held}
+            "gmm": belief.t - filt.t, "reached": res.reached, "held": tracker.n_held,
+            "digest": hashlib.sha256(np.ascontiguousarray(traj).tobytes()).hexdigest()[:16]}
 
 
 def profile(model, scene, args) -> None:
@@ -128,6 +135,9 @@ def main() -> None:
                     help="belief steps that may hold the summary (comma list, interleaved "
                          "run by run; default 0 and the loop's default)")
     ap.add_argument("--profile", default=None, metavar="OUT.prof")
+    ap.add_argument("--json", action="store_true",
+                    help="print one JSON object (the totals and each run's trajectory digest "
+                         "a controller, rate and hold) instead of the table")
     ap.add_argument("--gmm", type=json.loads, default=None, metavar="JSON",
                     help="belief-GMM settings (fit_belief_mixture keywords), e.g. "
                          "'{\"kernel\": \"gaussian\"}'")
@@ -139,15 +149,17 @@ def main() -> None:
         with threadpool_limits(1):
             profile(model, scene, args)
         return
-    print(f"# closed loop, {args.particles} particles, arm {args.arm}, one core "
+    say = (lambda *a, **k: None) if args.json else print
+    out: list[dict] = []
+    say(f"# closed loop, {args.particles} particles, arm {args.arm}, one core "
           f"(os.cpu_count()={os.cpu_count()}), model {model_path} "
           f"(K={getattr(model, 'n_components', '-')}), {args.seconds:g} s budget per run, "
           f"belief GMM {args.gmm or 'default'}")
-    print(f"# load average at start: {_load()}")
-    print("| controller | belief rate | summary hold | runs | reached | held | sim s | wall s "
+    say(f"# load average at start: {_load()}")
+    say("| controller | belief rate | summary hold | runs | reached | held | sim s | wall s "
           "| CPU s | real-time x (wall) | real-time x (CPU) | physics ms | controller ms | "
           "filter ms | belief GMM ms | other ms | per period ms (CPU) | load avg |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    say("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     with threadpool_limits(1):
         # One short untimed episode first: the first WAM reset imports scipy.optimize for
         # its IK (about 1.5 s), which is start-up, not loop cost.
@@ -167,7 +179,16 @@ def main() -> None:
                                                    args.particles, be, args.seconds,
                                                    args.arm, args.gmm, h))
                 for h in holds:
-                    _print_row(cname, be, h, rows[h])
+                    if args.json:
+                        tot = {k: sum(r[k] for r in rows[h]) for k in
+                               ("sim", "cpu", "steps", "reached")}
+                        out.append({"controller": cname, "belief_every": be, "hold": h,
+                                    **tot, "ms_per_period": 1e3 * tot["cpu"] / tot["steps"],
+                                    "digests": [r["digest"] for r in rows[h]]})
+                    else:
+                        _print_row(cname, be, h, rows[h])
+    if args.json:
+        print(json.dumps({"rows": out}))
 
 
 def _print_row(cname: str, be: int, hold: int, rows: list) -> None:

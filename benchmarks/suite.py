@@ -15,7 +15,8 @@ The groups call the benchmark scripts beside this file (each also runs alone, wi
 detail); their full output goes to ``--log-dir`` (a temporary directory by default).
 
 ``--baseline REV`` also measures the stages a user waits for (the reconstruction, the fit)
-with the code of commit ``REV``, alternated with this commit's in the same run: the same
+and the closed loop (whose trajectories it also compares, digest by digest) with the code of
+commit ``REV``, alternated with this commit's in the same run: the same
 benchmark script, run from a temporary ``git worktree`` of ``REV`` (its ``blindsearch``
 first on ``PYTHONPATH``). On a machine whose speed drifts (this one: 2x over seconds, 10-20
 % between runs) that ratio is the measure of a change; the absolute figures are not.
@@ -105,6 +106,8 @@ BARS: dict[str, Bar] = {b.id: b for b in [
         "growth exponent (1 = linear)"),
     Bar("reconstruct_vs_baseline", "20", "belief reconstruction, 40 scripted demonstrations "
         "on 2 workers: CPU a step of --baseline REV's code over this commit's, alternated"),
+    Bar("loop_vs_baseline", "20", "closed loop, WAM, gmr and greedy, belief at 50 Hz, one "
+        "core: CPU a control period of --baseline REV's code over this commit's, alternated"),
     Bar("fit_vs_baseline", "20", "policy fit, 20,000 triples, K up to 40 a segment, 2 "
         "workers: wall of --baseline REV's code over this commit's, alternated"),
     Bar("reconstruct_150_demos_60s", "3, 16", "belief reconstruction of 150 scripted "
@@ -543,6 +546,23 @@ def g_loop(quick: bool, log: Path) -> dict[str, Measured]:
     except Exception:  # noqa: BLE001 - the floor is a diagnostic
         pass
     floor_ms = 10 * 1e3 / wam["physics"] if wam else float("nan")
+    extra = {}
+    if BASELINE is not None:
+        digests: dict[str, list] = {}
+
+        def cost(tree: Path | None) -> float:
+            r = _script(log, "bench_loop", "--model", str(MODEL), "--seconds",
+                        "3" if quick else "10", "--belief-every", "2", "--controllers",
+                        "gmr,greedy", "--summary-hold", str(d), "--json", tree=tree)["rows"]
+            digests["base" if tree else "ours"] = [x for row in r for x in row["digests"]]
+            return sum(row["cpu"] for row in r) * 1e3 / sum(row["steps"] for row in r)
+
+        ours, base = _alternate(2, cost)
+        same = digests["ours"] == digests["base"]
+        m = _vs_baseline(ours, base, "ms CPU a period",
+                         f"gmr and greedy, one run a start region x {3 if quick else 10} s, "
+                         f"summary hold {d}; trajectories identical: {same}")
+        extra["loop_vs_baseline"] = m
     setting = (f"{len(rows[('gmr', d)])} runs a controller (one a start region) x "
                f"{seconds:g} s, data/policy_model, summary hold {d}: gmr "
                f"{rtf[('gmr', d)]:.2f}x, greedy {rtf[('greedy', d)]:.2f}x")
@@ -557,6 +577,7 @@ def g_loop(quick: bool, log: Path) -> dict[str, Measured]:
             split["physics"] / floor_ms, f"{split['physics'] / floor_ms:.1f}x",
             f"physics {split['physics']:.2f} ms a period (10 controlled 1 ms steps, contact "
             f"scan, touch, odometry) against 10 raw mj_step {floor_ms:.2f} ms"),
+        **extra,
     }
 
 
@@ -773,7 +794,8 @@ GROUPS: dict[str, Group] = {g.name: g for g in [
           (1, 11), "the policy fit, its scaling"),
     Group("wam", g_wam, ("wam_vs_physics_floor",),
           (0.2, 0.5), "the WAM step vs raw mj_step"),
-    Group("loop", g_loop, ("loop_2x_realtime", "loop_5x_realtime", "loop_physics_vs_floor"),
+    Group("loop", g_loop, ("loop_2x_realtime", "loop_5x_realtime", "loop_physics_vs_floor",
+                           "loop_vs_baseline"),
           (1, 5), "the closed loop against real time, its split"),
     Group("workers", g_workers, ("rollout_workers_scaling",),
           (1, 2), "rollouts on 1 and 2 workers"),
