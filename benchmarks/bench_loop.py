@@ -192,7 +192,7 @@ def main() -> None:
 
 
 def _print_row(cname: str, be: int, hold: int, rows: list) -> None:
-    tot = {k: sum(r[k] for r in rows) for k in rows[0]}
+    tot = {k: sum(r[k] for r in rows) for k in rows[0] if k != "digest"}
     per = 1000.0 / tot["steps"]
     rtf = tot["sim"] / tot["cpu"]
     other = tot["cpu"] - tot["physics"] - tot["controller"] - tot["filter"] - tot["gmm"]

@@ -530,7 +530,8 @@ def g_loop(quick: bool, log: Path) -> dict[str, Measured]:
                     c = make_controller(cname, model=model, scene=scene)
                     rows.setdefault((cname, h), []).append(
                         b.one_run(c, scene, region, 100 * i, 1000, 2, seconds, "wam", None, h))
-    tot = {k: {f: sum(r[f] for r in v) for f in v[0]} for k, v in rows.items()}
+    tot = {k: {f: sum(r[f] for r in v) for f in v[0] if f != "digest"}
+           for k, v in rows.items()}
     rtf = {k: t["sim"] / t["cpu"] for k, t in tot.items()}
     d = ROBOT_SUMMARY_HOLD
     low = min(rtf[("gmr", d)], rtf[("greedy", d)])
