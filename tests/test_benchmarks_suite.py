@@ -1,6 +1,7 @@
 """The benchmark command's bookkeeping (``python -m benchmarks``): every bar has a group
-and a row, verdicts follow the bar's direction, the table renders from the results file.
-No benchmark is run here (speed lives in benchmarks/, never in tests)."""
+and a row, verdicts follow the bar's direction, the table renders from the results file,
+the loop benchmark's trajectory digest tells runs apart. No speed is measured here (speed
+lives in benchmarks/, never in tests)."""
 
 from __future__ import annotations
 
@@ -99,3 +100,19 @@ def test_the_baseline_runs_from_its_own_worktree_and_alternates(monkeypatch):
         m = suite._vs_baseline([2.0, 2.0], [3.0, 3.0], "s", "what")
         assert m.value == pytest.approx(1.5) and sha in m.shown
     assert not tree.exists()
+
+
+def test_the_loop_digest_reproduces_a_run_and_tells_two_apart():
+    """loop_vs_baseline's "trajectories identical" compares these digests."""
+    b = pytest.importorskip("benchmarks.bench_loop")
+    from blindsearch.control import make_controller
+    from blindsearch.scene import Scene
+
+    scene = Scene.default()
+
+    def digest(seed: int) -> str:
+        c = make_controller("greedy", scene=scene)
+        return b.one_run(c, scene, "front", seed, 200, 2, 0.3, "wam")["digest"]
+
+    first = digest(0)
+    assert digest(0) == first and digest(1) != first
