@@ -1,4 +1,4 @@
-"""argparse value types shared by the subcommands."""
+"""argparse value types and options shared by the subcommands."""
 
 from __future__ import annotations
 
@@ -19,3 +19,12 @@ def unit_or_keyword(text: str, keywords: tuple[str, ...] = ("none",)) -> float |
     if not 0.0 <= q <= 1.0:
         raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}")
     return q
+
+
+def add_jump_bayes_factor(parser: argparse.ArgumentParser) -> None:
+    """``--jump-bayes-factor F`` (default 0, off), as ``rollout`` and ``evaluate`` take it:
+    ``ParticleFilter(jump_bayes_factor=F)`` over its default window of 10 steps."""
+    parser.add_argument("--jump-bayes-factor", type=float, default=0.0, metavar="F",
+                        help="also regenerate the belief when the last 10 steps favour 'the "
+                             "hand jumped' by more than F (default 0: off; docs/belief.md, "
+                             "'The jump test')")

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from blindsearch.argtypes import unit_or_keyword
+from blindsearch.argtypes import add_jump_bayes_factor, unit_or_keyword
 from blindsearch.errors import BadInput
 
 CONTROLLERS = ("gmr", "gmr-plain", "greedy", "hybrid", "infogain", "coastal")
@@ -145,10 +145,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="belief steps that may hold the belief GMM between refits while "
                         "the particles have not changed materially (default 4; 0 refits "
                         "at every step)")
-    p.add_argument("--jump-bayes-factor", type=float, default=0.0, metavar="F",
-                   help="also regenerate the belief when the last 10 steps favour 'the hand "
-                        "jumped' by more than F (default 0: off; docs/belief.md, 'The jump "
-                        "test')")
+    add_jump_bayes_factor(p)
     p.add_argument("--kp", type=float, default=0.5, help="speed gain (1/s, default 0.5)")
     p.add_argument("--beta-min", type=float, default=0.01, help="min speed (m/s, 0.01)")
     p.add_argument("--beta-max", type=float, default=0.05, help="max speed (m/s, 0.05)")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from blindsearch.argtypes import add_jump_bayes_factor
 from blindsearch.errors import BadInput
 
 
@@ -78,10 +79,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                      "refits while the particles have not changed "
                                      "materially (default %(default)s; 0 refits at every "
                                      "step)")
-    p.add_argument("--jump-bayes-factor", type=float, default=0.0, metavar="F",
-                   help="also regenerate the belief when the last 10 steps favour 'the hand "
-                        "jumped' by more than F (default 0: off; docs/belief.md, 'The jump "
-                        "test')")
+    add_jump_bayes_factor(p)
     p.add_argument("--seed", type=int, default=0, help="root of every random choice")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--workers", "-j", type=int, default=None, metavar="W",
