@@ -549,17 +549,17 @@ def g_loop(quick: bool, log: Path) -> dict[str, Measured]:
     floor_ms = 10 * 1e3 / wam["physics"] if wam else float("nan")
     extra = {}
     if BASELINE is not None:
-        digests: dict[str, list] = {}
+        digests: set[tuple[str, ...]] = set()  # every round's, of both commits
 
         def cost(tree: Path | None) -> float:
             r = _script(log, "bench_loop", "--model", str(MODEL), "--seconds",
                         "3" if quick else "10", "--belief-every", "2", "--controllers",
                         "gmr,greedy", "--summary-hold", str(d), "--json", tree=tree)["rows"]
-            digests["base" if tree else "ours"] = [x for row in r for x in row["digests"]]
+            digests.add(tuple(x for row in r for x in row["digests"]))
             return sum(row["cpu"] for row in r) * 1e3 / sum(row["steps"] for row in r)
 
         ours, base = _alternate(2, cost)
-        same = digests["ours"] == digests["base"]
+        same = len(digests) == 1
         m = _vs_baseline(ours, base, "ms CPU a period",
                          f"gmr and greedy, one run a start region x {3 if quick else 10} s, "
                          f"summary hold {d}; trajectories identical: {same}")
