@@ -28,3 +28,12 @@ def add_jump_bayes_factor(parser: argparse.ArgumentParser) -> None:
                         help="also regenerate the belief when the last 10 steps favour 'the "
                              "hand jumped' by more than F (default 0: off; docs/belief.md, "
                              "'The jump test')")
+
+
+def add_settle_steps(parser: argparse.ArgumentParser) -> None:
+    """``--settle-steps S`` (default 0, off), as ``rollout`` and ``evaluate`` take it:
+    ``ParticleFilter(settle_steps=S)`` at its default tolerance."""
+    parser.add_argument("--settle-steps", type=int, default=0, metavar="S",
+                        help="also regenerate the belief once after each change of the felt "
+                             "feature, when the sensation has been steady for S belief steps "
+                             "(default 0: off; docs/belief.md, 'Gradual contact')")

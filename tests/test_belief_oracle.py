@@ -103,6 +103,13 @@ def test_a_slow_first_contact_with_the_windowed_regeneration(grid):
     _check_broad(grid, "slow contact", regenerate_window=5)
 
 
+def test_a_slow_first_contact_with_the_settled_regeneration(grid):
+    # The option ``settle_steps``: one regeneration once the contact has built up. 40 seeds
+    # measured (21 Dec): spread ratios 0.90-1.06, the mean within 2 cm in 27, the seeds'
+    # average 5 mm from the exact mean, one settle regeneration in each.
+    _check_broad(grid, "slow contact", settle_steps=3)
+
+
 def _false_belief_slow_contact():
     """A belief that is right (started at the hand, in the air over the table) while the
     hand moves 10 cm through the air; the hand is then moved unseen into the air 2 cm
@@ -168,16 +175,83 @@ def test_a_false_belief_found_by_a_slow_contact_with_the_jump_trigger():
     assert np.linalg.norm(np.mean(means, axis=0) - g_mean) < 0.015
 
 
-def _right_belief_after_slow_contact(seed):
+def test_a_false_belief_found_by_a_slow_contact_with_the_settled_regeneration():
+    """The same false belief and slow contact with ``settle_steps=3`` instead: after the
+    contact has built up (the felt feature changed, then the sensation steady for 3 steps)
+    the belief is regenerated once from the remembered history. Measured over 40 seeds (21
+    Dec): spread ratio 0.94-1.10 (40 within 20 %), the mean a median 1.7 cm from the exact
+    one (27 within 2 cm), the seeds' average 4 mm from it; one settle regeneration each."""
+    from blindsearch.scene import Box
+
+    truth, d, noise, _ = _false_belief_slow_contact()
+    init = Box(tuple(truth[0]), (0.01, 0.01, 0.01))
+    z = SCENE.sensation(truth)
+    g = GridFilter(SCENE, 0.005, init=init)
+    g.update(z[0])
+    for di, n, zi in zip(d, noise, z[1:], strict=True):
+        g.step(di, n, zi)
+    g_mean, g_spread = g.mean(), np.sqrt(np.trace(g.covariance()))
+    err, ratio, means = [], [], []
+    for seed in range(SEEDS):
+        tr = BeliefTracker(SCENE, 1000, np.random.default_rng(seed), init=init,
+                           settle_steps=3)
+        tr.filter.update(z[0])
+        for di, n, zi in zip(d, noise, z[1:], strict=True):
+            tr.filter.step(di, n, zi)
+        pf = tr.filter
+        assert pf.n_settle >= 1, seed
+        means.append(pf.mean())
+        err.append(np.linalg.norm(pf.mean() - g_mean))
+        ratio.append(np.sqrt(np.trace(pf.covariance())) / g_spread)
+    ratio, err = np.array(ratio), np.array(err)
+    # As broad as the exact posterior in 9 of 10 seeds (40 of 40 measured; the default's
+    # 45 % passes with probability 0.002, as above).
+    assert int(np.sum(np.abs(ratio - 1.0) < 0.2)) >= 9, ratio
+    # Centred: a seed's mean within 2 cm in at least 3 of 10 (68 % measured, the default
+    # none of 20; at 68 % fewer than 3 of 10 has probability 0.002) and unbiased.
+    assert int(np.sum(err < 0.02)) >= 3, err
+    assert binom.cdf(2, SEEDS, 0.68) < 0.01
+    assert np.linalg.norm(np.mean(means, axis=0) - g_mean) < 0.015
+
+
+def test_the_settled_regeneration_keeps_a_belief_that_was_right():
+    # A right belief through the same slow contact: it fires (the feature changed, air to
+    # surface) and, its proposal holding the old particles, keeps the belief (40 of 40
+    # seeds measured within 2.4 mm).
+    for seed in range(SEEDS):
+        tr, summary, truth, _ = _right_belief_after_slow_contact(seed, settle_steps=3)
+        assert tr.filter.n_settle == 1, seed
+        assert np.linalg.norm(summary.x_hat - truth) < 0.01, seed
+
+
+def test_the_settled_regeneration_fires_once_a_feature_change_and_only_when_steady():
+    from blindsearch.belief.filter import ParticleFilter
+
+    pf = ParticleFilter(SCENE, 200, np.random.default_rng(0), settle_steps=3)
+    air, top = np.array([0.0, 0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0, 0.0])
+    # air, then a contact rising over four steps (the feature changes at the second), then
+    # steady contact: one settle regeneration, 3 steps after the sensation stops changing
+    path = [air, air, air, 0.8 * air + 0.2 * top, 0.4 * air + 0.6 * top,
+            0.1 * air + 0.9 * top, top, top, top, top, top, top]
+    fired = [pf._settled(z) for z in path]
+    assert fired == [False] * 9 + [True, False, False]
+    with pytest.raises(ValueError, match="settle_steps"):
+        ParticleFilter(SCENE, 100, np.random.default_rng(0), settle_steps=-1)
+    with pytest.raises(ValueError, match="settle_tol"):
+        ParticleFilter(SCENE, 100, np.random.default_rng(0), settle_steps=2, settle_tol=0.0)
+
+
+def _right_belief_after_slow_contact(seed, **params):
     """The part after the teleport from a belief that is right (the start box at its first
-    point): the same slow contact and slide, with the jump trigger on."""
+    point): the same slow contact and slide, with the jump trigger on (or ``params``)."""
     from blindsearch.scene import Box
 
     truth, d, noise, k = _false_belief_slow_contact()
     truth, d, noise = truth[k:], d[k:], noise[k:]
     z = SCENE.sensation(truth)
     tr = BeliefTracker(SCENE, 1000, np.random.default_rng(seed),
-                       init=Box(tuple(truth[0]), (0.01, 0.01, 0.01)), jump_bayes_factor=20.0)
+                       init=Box(tuple(truth[0]), (0.01, 0.01, 0.01)),
+                       **(params or {"jump_bayes_factor": 20.0}))
     for di, n, zi in zip(d, noise, z[1:], strict=True):
         summary = tr.step(di, zi, noise_std=n)
     return tr, summary, truth[-1], z[-1]

@@ -199,6 +199,7 @@ def test_sigkill_midway_then_resume_gives_the_same_report(tiny, tmp_path):
     (["--runs", "0"], "--runs"),
     (["--teleport-at", "500"], "--teleport-at"),
     (["--jump-bayes-factor", "0.5"], "--jump-bayes-factor"),
+    (["--settle-steps", "-1"], "--settle-steps"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, text):
     rc = main(["evaluate", str(MODEL), "--out", str(tmp_path / "e"), *argv])
@@ -337,3 +338,14 @@ def test_the_jump_option_is_recorded_only_when_on():
     assert "jump_bayes_factor" not in off.to_dict() and off.digest() != on.digest()
     assert EvaluationConfig.from_dict(on.to_dict()) == on
     assert EvaluationConfig.from_dict(off.to_dict()) == off
+
+
+def test_the_settle_option_is_recorded_only_when_on():
+    from blindsearch.evaluate.plan import EvaluationConfig
+    from blindsearch.evaluate.runner import _tracker_params
+
+    off, on = EvaluationConfig(), EvaluationConfig(settle_steps=3)
+    assert "settle_steps" not in off.to_dict() and off.digest() != on.digest()
+    assert EvaluationConfig.from_dict(on.to_dict()) == on
+    assert _tracker_params(on.to_dict())["settle_steps"] == 3
+    assert "settle_steps" not in _tracker_params(off.to_dict())

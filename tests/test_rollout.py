@@ -85,6 +85,9 @@ def test_cli_rollout_runs_and_rejects_bad_input(tmp_path, capsys):
     assert main(["rollout", "--controller", "greedy", "--out", str(tmp_path / "j"),
                  "--jump-bayes-factor", "0.5"]) == 2
     assert "--jump-bayes-factor" in capsys.readouterr().err
+    assert main(["rollout", "--controller", "greedy", "--out", str(tmp_path / "s"),
+                 "--settle-steps", "-2"]) == 2
+    assert "--settle-steps" in capsys.readouterr().err
     # --u-floor: auto, none or a number in [0, 1]; anything else is bad input (exit 2)
     for bad in ("1.5", "max"):
         with pytest.raises(SystemExit) as e:

@@ -38,7 +38,9 @@ One step is :meth:`ParticleFilter.predict` then :meth:`ParticleFilter.update`:
    regenerates when the weight on particles descended from uniform re-draws grows by
    odds F within ``jump_window`` steps (a false belief found by a gradual contact), from
    a proposal that includes the old particles; an option too (docs/belief.md, "The jump
-   test").
+   test"). ``settle_steps`` S > 0 regenerates once after each change of the felt feature,
+   when the sensation has been steady for S steps (the contact has finished building up),
+   from the same proposal; an option (docs/belief.md, "Gradual contact").
 4. When ESS = 1 / sum w^2 falls below ``resample_threshold * N`` (default N/2) the
    particles are resampled (systematic by default; any
    :mod:`blindsearch.belief.resampling` scheme or callable) and moved: ``n_moves``
@@ -227,6 +229,22 @@ class ParticleFilter:
         touch allows by the whole remembered history, jump terms included.
     jump_window : int
         Steps over which the odds change is measured (default 10: 0.2 s at 50 Hz).
+    settle_steps : int
+        Also regenerate once after every change of the felt feature (the argmax of the
+        sensation: air, surface, edge, corner), as soon as the sensation has settled: no
+        entry has changed by more than ``settle_tol`` a step over the last
+        ``settle_steps`` steps (default 0: off, the filter as it was before the option,
+        bit for bit). A contact that builds up over several steps (an arm slowing onto the
+        table) is surprising as a whole but at no single step, and the resamplings while it
+        builds keep the few particles that happened to lie where it was first felt; once
+        it has settled, the regeneration weighs candidates from everywhere the touch now
+        allows by the whole remembered history, which holds every step of the build-up.
+        Its proposal includes the old particles (as the jump test's), so a belief that was
+        right is kept. At most one regeneration per feature change (docs/belief.md,
+        "Gradual contact").
+    settle_tol : float
+        The largest change of a sensation entry a step that counts as settled (default
+        0.02).
     pool_cell : float
         Cell of the feature proposal the candidates are drawn from (m, default 0.0025).
     bound_tolerance : float
@@ -246,7 +264,7 @@ class ParticleFilter:
                  history: int = 400, history_spacing: float = 0.005, move_history: int = 0,
                  regenerate_threshold: float = 0.25, regenerate_factor: int = 10,
                  regenerate_window: int = 1, jump_bayes_factor: float = 0.0,
-                 jump_window: int = 10,
+                 jump_window: int = 10, settle_steps: int = 0, settle_tol: float = 0.02,
                  pool_cell: float = 0.0025, bound_tolerance: float = WALL_TOLERANCE):
         if n_particles < 2:
             raise ValueError("n_particles must be at least 2")
@@ -290,6 +308,8 @@ class ParticleFilter:
             raise ValueError("regenerate_window must be >= 1")
         if not jump_factor_ok(jump_bayes_factor) or jump_window < 1:
             raise ValueError("jump_bayes_factor must be 0 (off) or above 1, jump_window >= 1")
+        if settle_steps < 0 or not settle_tol > 0:
+            raise ValueError("settle_steps must be >= 0 and settle_tol positive")
         if not pool_cell > 0:
             raise ValueError("pool_cell must be positive")
         self.history = int(history)
@@ -300,6 +320,8 @@ class ParticleFilter:
         self.regenerate_window = int(regenerate_window)
         self.jump_bayes_factor = float(jump_bayes_factor)
         self.jump_window = int(jump_window)
+        self.settle_steps = int(settle_steps)
+        self.settle_tol = float(settle_tol)
         self.pool_cell = float(pool_cell)
         self._shell: tuple[Box | None, float] | None = None
         self.reset(init)
@@ -325,6 +347,9 @@ class ParticleFilter:
         self.regenerated = False
         self.n_regenerate = 0
         self.n_jump = 0  # regenerations the jump test triggered (jump_bayes_factor)
+        self.n_settle = 0  # regenerations after a feature change settled (settle_steps)
+        self._settle_pending = False
+        self._recent_z: list[np.ndarray] = []  # the last settle_steps + 1 sensations
         self.log_evidence = 0.0
         self.predictive = 1.0
         self._recent_log_pred: list[float] = []  # since the last regeneration, the window's
@@ -508,13 +533,17 @@ class ParticleFilter:
         recent = self._recent_log_pred
         recent.append(float(log_pred))
         del recent[:-self.regenerate_window]
-        regenerate = self.regenerate_threshold > 0 and (
-            degenerate or jumped or float(np.exp(sum(recent))) < self.regenerate_threshold)
+        surprised = degenerate or jumped or (
+            float(np.exp(sum(recent))) < self.regenerate_threshold)
+        # A settled feature change regenerates only when nothing else did this step.
+        settled = self.settle_steps > 0 and self._settled(z) and not surprised
+        regenerate = self.regenerate_threshold > 0 and (surprised or settled)
         if regenerate:
             recent.clear()
             self._jump_log_odds.clear()
             self.n_jump += jumped
-            self._regenerate(z, cloud=jumped)
+            self.n_settle += settled
+            self._regenerate(z, cloud=jumped or settled)
         else:
             if degenerate:
                 # Nobody explains the observation: the belief is wrong.
@@ -526,6 +555,21 @@ class ParticleFilter:
                 self._resample_move(z)
         self.log_evidence += max(log_pred, self.model.log_floor)
         self._remember(z)
+
+    def _settled(self, z: np.ndarray) -> bool:
+        """Whether a feature change is pending and the sensation has now settled
+        (``settle_steps``); clears the pending change when it has."""
+        recent = self._recent_z
+        if recent and int(np.argmax(z)) != int(np.argmax(recent[-1])):
+            self._settle_pending = True
+        recent.append(z.copy())
+        del recent[:-(self.settle_steps + 1)]
+        if not self._settle_pending or len(recent) <= self.settle_steps:
+            return False
+        if float(np.max(np.abs(np.diff(recent, axis=0)))) >= self.settle_tol:
+            return False
+        self._settle_pending = False
+        return True
 
     def _loglik(self, points: np.ndarray, z: np.ndarray) -> np.ndarray:
         """This step's log-likelihood: the touch model's, and the wall observation's."""

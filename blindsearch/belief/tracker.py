@@ -70,7 +70,7 @@ _FILTER_KEYS = ("likelihood_floor", "resample_threshold", "resampler", "kernel",
                 "n_moves", "uniform_fraction", "model", "degeneracy_threshold", "redraw_pool",
                 "history", "history_spacing", "move_history", "regenerate_threshold",
                 "regenerate_factor", "regenerate_window", "jump_bayes_factor", "jump_window",
-                "pool_cell")
+                "settle_steps", "settle_tol", "pool_cell")
 #: The settings the grid filter takes; the others are the particle filter's own.
 _GRID_KEYS = ("likelihood_floor", "uniform_fraction", "model")
 FILTERS = ("particles", "grid")

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from blindsearch.argtypes import add_jump_bayes_factor, unit_or_keyword
+from blindsearch.argtypes import add_jump_bayes_factor, add_settle_steps, unit_or_keyword
 from blindsearch.errors import BadInput
 
 CONTROLLERS = ("gmr", "gmr-plain", "greedy", "hybrid", "infogain", "coastal")
@@ -146,6 +146,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "the particles have not changed materially (default 4; 0 refits "
                         "at every step)")
     add_jump_bayes_factor(p)
+    add_settle_steps(p)
     p.add_argument("--kp", type=float, default=0.5, help="speed gain (1/s, default 0.5)")
     p.add_argument("--beta-min", type=float, default=0.01, help="min speed (m/s, 0.01)")
     p.add_argument("--beta-max", type=float, default=0.05, help="max speed (m/s, 0.05)")
@@ -218,6 +219,10 @@ def cmd_rollout(args: argparse.Namespace) -> int:
                        f"{args.jump_bayes_factor}")
     if args.jump_bayes_factor:
         tracker_params["jump_bayes_factor"] = args.jump_bayes_factor
+    if args.settle_steps < 0:
+        raise BadInput(f"--settle-steps must be >= 0, got {args.settle_steps}")
+    if args.settle_steps:
+        tracker_params["settle_steps"] = args.settle_steps
     if tracker_params:
         episode["tracker_params"] = tracker_params
     table = run_rollouts(str(args.model) if args.model is not None else None,

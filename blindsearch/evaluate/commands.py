@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from blindsearch.argtypes import add_jump_bayes_factor
+from blindsearch.argtypes import add_jump_bayes_factor, add_settle_steps
 from blindsearch.errors import BadInput
 
 
@@ -80,6 +80,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                      "materially (default %(default)s; 0 refits at every "
                                      "step)")
     add_jump_bayes_factor(p)
+    add_settle_steps(p)
     p.add_argument("--seed", type=int, default=0, help="root of every random choice")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--workers", "-j", type=int, default=None, metavar="W",
@@ -106,7 +107,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         reflexes=args.reflexes, reference=args.reference_model is not None, arm=args.arm,
         seed=args.seed, time_budget=args.time_budget, n_particles=args.particles,
         belief_every=args.belief_every, summary_hold=args.summary_hold,
-        jump_bayes_factor=args.jump_bayes_factor)
+        jump_bayes_factor=args.jump_bayes_factor, settle_steps=args.settle_steps)
     report = evaluate(args.model, args.out, config, reference_model=args.reference_model,
                       workers=args.workers, cluster=args.cluster, resume=args.resume,
                       demonstrations=args.demonstrations)

@@ -87,6 +87,7 @@ class EvaluationConfig:
     belief_every: int = 2
     summary_hold: int = ROBOT_SUMMARY_HOLD
     jump_bayes_factor: float = 0.0
+    settle_steps: int = 0
     scene: dict[str, Any] = field(default_factory=lambda: Scene.default().to_dict())
 
     def __post_init__(self) -> None:
@@ -133,6 +134,9 @@ class EvaluationConfig:
         if not jump_factor_ok(self.jump_bayes_factor):
             raise BadInput(f"must be 0 (off) or above 1, got {self.jump_bayes_factor}",
                            where="option --jump-bayes-factor")
+        if not isinstance(self.settle_steps, int) or self.settle_steps < 0:
+            raise BadInput(f"must be a whole number >= 0, got {self.settle_steps!r}",
+                           where="option --settle-steps")
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -141,6 +145,8 @@ class EvaluationConfig:
             # off (the default): left out, so the plans and digests of evaluations made
             # before the option stay what they were (and --resume keeps working on them)
             del d["jump_bayes_factor"]
+        if not self.settle_steps:
+            del d["settle_steps"]  # the same
         return d
 
     @classmethod
