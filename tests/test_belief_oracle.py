@@ -14,7 +14,9 @@ seeds gave spread ratios 0.53 to 1.16 (15 within 20 %) and no mean within 2 cm (
 cm off; 21 Dec). With ``regenerate_window=5`` (tested here) 40 seeds gave spread ratios
 0.94 to 1.03, the mean within 2 cm in 31, the seeds' average within 5 mm; it is not the
 default because it made the closed loop's recovery from false beliefs worse
-(docs/belief.md, "Gradual contact").
+(docs/belief.md, "Gradual contact"). ``settle_steps=3`` (tested here too) regenerates once
+when the contact has settled: 40 seeds gave spread ratios 0.90 to 1.06, the mean within 2
+cm in 27, the seeds' average within 5 mm.
 
 Measured on these paths (10 to 40 seeds each): the concentrated ones agree in every seed
 (largest distance 4 mm); the broad ones' spread (sqrt of the trace of the covariance)

@@ -749,13 +749,13 @@ class ParticleFilter:
         cloud = self._x[idx] + self.rng.normal(0.0, sigma, size=(mc, 3))
         pts = np.vstack([cand, cloud])
         centres, counts = np.unique(idx, return_counts=True)
-        tree = cKDTree(self._x[centres])
-        q_cloud = np.zeros(len(pts))
+        # The kernel density at every point from the centres within 5 sigma: the pairs
+        # from one KD-tree join, summed per point (not a Python loop over the points).
+        near = cKDTree(np.take(self._x, centres, axis=0)).sparse_distance_matrix(
+            cKDTree(pts), 5.0 * sigma, output_type="ndarray")
         norm = (2.0 * np.pi * sigma * sigma) ** -1.5 / mc
-        for i, nb in enumerate(tree.query_ball_point(pts, 5.0 * sigma)):
-            if nb:
-                d2 = np.sum((self._x[centres[nb]] - pts[i]) ** 2, axis=1)
-                q_cloud[i] = norm * float(counts[nb] @ np.exp(-0.5 * d2 / (sigma * sigma)))
+        kern = counts[near["i"]] * np.exp(-0.5 * (near["v"] / sigma) ** 2)
+        q_cloud = norm * np.bincount(near["j"], weights=kern, minlength=len(pts))
         q_pool = np.exp(pool.log_density(pts, pool.mixture(z)))
         frac = len(cand) / len(pts)
         with np.errstate(divide="ignore"):
