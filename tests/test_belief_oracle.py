@@ -361,3 +361,33 @@ def test_the_grid_filter_is_selectable_on_the_command_line(tmp_path, capsys):
     rcfg = json.loads((ro / "config.json").read_text())
     assert "grid" in json.dumps(rcfg)
     capsys.readouterr()
+
+
+def test_the_cloud_proposal_density_is_the_mixture_by_brute_force():
+    # _with_cloud's log density (the regenerations' proposal with the old particles) against
+    # the mixture summed over every centre, no neighbour search: pool density and Gaussian
+    # kernels of CLOUD_SIGMA around the resampled centres, equal counts.
+    from blindsearch.belief.filter import CLOUD_SIGMA, ParticleFilter
+    from blindsearch.belief.proposal import feature_pool
+
+    pf = ParticleFilter(SCENE, 200, np.random.default_rng(3))
+    z = SCENE.sensation(np.array([[0.1, 0.05, SCENE.table_top + 0.004]]))[0]
+    pf._x = np.array([0.1, 0.05, SCENE.table_top + 0.004]) + np.random.default_rng(4).normal(
+        0.0, 0.01, size=(200, 3))
+    pool = feature_pool(SCENE, pf.pool_cell)
+    cand, _ = pool.sample(z, 2000, pf.rng)
+    state = pf.rng.bit_generator.state
+    pts, log_q = pf._with_cloud(pool, z, cand)
+    pf.rng.bit_generator.state = state
+    idx = pf._resample(pf.weights, pf.rng, pf.n)  # the same centres _with_cloud drew
+    s2 = CLOUD_SIGMA ** 2
+    d2 = np.sum((pts[:, None, :] - pf._x[idx][None, :, :]) ** 2, axis=2)
+    kern = np.where(d2 <= 25.0 * s2, np.exp(-0.5 * d2 / s2), 0.0)  # within 5 sigma, by design
+    q_cloud = kern.sum(axis=1) * (2 * np.pi * s2) ** -1.5 / pf.n
+    q_pool = np.exp(pool.log_density(pts, pool.mixture(z)))
+    frac = len(cand) / len(pts)
+    ref = np.log(frac * q_pool + (1 - frac) * q_cloud)
+    fin = np.isfinite(ref)
+    assert np.array_equal(fin, np.isfinite(log_q)) and fin.sum() > len(cand) // 2
+    assert np.sum((1 - frac) * q_cloud > frac * q_pool) > 100  # the kernels matter
+    np.testing.assert_allclose(log_q[fin], ref[fin], rtol=0, atol=1e-12)
