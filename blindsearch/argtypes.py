@@ -36,4 +36,4 @@ def add_settle_steps(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--settle-steps", type=int, default=0, metavar="S",
                         help="also regenerate the belief once after each change of the felt "
                              "feature, when the sensation has been steady for S belief steps "
-                             "(default 0: off; docs/belief.md, 'Gradual contact')")
+                             "(default 0: off; docs/belief.md, 'The settled regeneration')")

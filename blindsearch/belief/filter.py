@@ -40,7 +40,7 @@ One step is :meth:`ParticleFilter.predict` then :meth:`ParticleFilter.update`:
    a proposal that includes the old particles; an option too (docs/belief.md, "The jump
    test"). ``settle_steps`` S > 0 regenerates once after each change of the felt feature,
    when the sensation has been steady for S steps (the contact has finished building up),
-   from the same proposal; an option (docs/belief.md, "Gradual contact").
+   from the same proposal; an option (docs/belief.md, "The settled regeneration").
 4. When ESS = 1 / sum w^2 falls below ``resample_threshold * N`` (default N/2) the
    particles are resampled (systematic by default; any
    :mod:`blindsearch.belief.resampling` scheme or callable) and moved: ``n_moves``
@@ -241,7 +241,7 @@ class ParticleFilter:
         allows by the whole remembered history, which holds every step of the build-up.
         Its proposal includes the old particles (as the jump test's), so a belief that was
         right is kept. At most one regeneration per feature change (docs/belief.md,
-        "Gradual contact").
+        "The settled regeneration").
     settle_tol : float
         The largest change of a sensation entry a step that counts as settled (default
         0.02).
@@ -699,13 +699,13 @@ class ParticleFilter:
         particles are resampled from them and moved. The old particles are not used: the
         history holds what they knew (to ``history`` checkpoints back).
 
-        ``cloud`` (the jump test's regeneration): N more candidates are drawn around the
-        old particles (resampled, plus N(0, (5 mm)^2 I)), the proposal is the mixture of
-        the two, each candidate weighted by its density (the deterministic-mixture
-        estimator). A belief that was right is concentrated where the pool's candidates
-        are thin (a 1 cm blob gets two of the 10,000 spread over the table's contact
-        shell, or none), and its "no jump" term, most of the posterior, was lost with
-        them: a right belief regenerated after a slow contact from the pool alone was
+        ``cloud`` (the jump test's and the settled regeneration's): N more candidates are
+        drawn around the old particles (resampled, plus N(0, (5 mm)^2 I)), the proposal is
+        the mixture of the two, each candidate weighted by its density (the
+        deterministic-mixture estimator). A belief that was right is concentrated where
+        the pool's candidates are thin (a 1 cm blob gets two of the 10,000 spread over the
+        table's contact shell, or none), and its "no jump" term, most of the posterior,
+        was lost with them: a right belief regenerated after a slow contact from the pool alone was
         within 1 cm in 12 of 20 seeds (up to 32 cm off), with its own candidates in 20.
         """
         m = self.regenerate_factor * self.n
