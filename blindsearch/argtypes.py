@@ -31,7 +31,8 @@ def add_jump_bayes_factor(parser: argparse.ArgumentParser) -> None:
 
 
 def add_settle_steps(parser: argparse.ArgumentParser) -> None:
-    """``--settle-steps S`` (default 0, off), as ``rollout`` and ``evaluate`` take it:
+    """``--settle-steps S`` (default 0, off), as ``belief``, ``rollout`` and ``evaluate``
+    take it:
     ``ParticleFilter(settle_steps=S)`` at its default tolerance."""
     parser.add_argument("--settle-steps", type=int, default=0, metavar="S",
                         help="also regenerate the belief once after each change of the felt "

@@ -152,6 +152,15 @@ def test_cli(tiny_dataset, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "missing" in err and "--particles" in err
     assert not (tmp_path / "x.parquet").exists() and not (tmp_path / "y.parquet").exists()
+    # the settled regeneration: recorded in the config, and a bad value is bad input
+    s = tmp_path / "s.parquet"
+    assert main(["belief", str(tiny_dataset), "--out", str(s), "--particles", "100",
+                 "--workers", "1", "--seed", "1", "--settle-steps", "3"]) == 0
+    cfg = json.loads((tmp_path / "s.parquet.config.json").read_text())
+    assert cfg["params"]["settle_steps"] == 3
+    assert main(["belief", str(tiny_dataset), "--out", str(tmp_path / "z.parquet"),
+                 "--settle-steps", "-1"]) == 2
+    assert "--settle-steps" in capsys.readouterr().err and not (tmp_path / "z.parquet").exists()
 
 
 def test_params_from_a_file_are_type_checked():

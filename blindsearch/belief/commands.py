@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from blindsearch.argtypes import add_settle_steps
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``belief`` to the ``blindsearch`` command line."""
@@ -33,6 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="motion noise as a fraction of the displacement (default 0.1)")
     p.add_argument("--motion-diffusion", type=float, default=0.003,
                    help="motion noise floor, m/sqrt(s) (default 0.003)")
+    add_settle_steps(p)
     p.set_defaults(func=cmd_belief)
 
 
@@ -45,10 +48,13 @@ def cmd_belief(args: argparse.Namespace) -> int:
             raise BadInput(f"--{name.replace('_', '-')} must be non-negative")
     if not args.bandwidth > 0:
         raise BadInput("--bandwidth must be positive")
+    if args.settle_steps < 0:
+        raise BadInput(f"--settle-steps must be >= 0, got {args.settle_steps}")
     df = reconstruct_dataset(args.dataset, args.out, n_particles=args.particles,
                              seed=args.seed, workers=args.workers, init=args.init,
                              bandwidth=args.bandwidth, motion_fraction=args.motion_fraction,
-                             motion_diffusion=args.motion_diffusion, filter=args.filter)
+                             motion_diffusion=args.motion_diffusion, filter=args.filter,
+                             settle_steps=args.settle_steps)
     n_ep = df["episode_index"].nunique() if len(df) else 0
     print(f"{args.out}: {len(df)} frames of {n_ep} episodes, {int(df['moving'].sum())} "
           f"triples; median |x̂ - x| {df['err'].median() * 100:.1f} cm", file=sys.stderr)

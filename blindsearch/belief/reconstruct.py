@@ -86,6 +86,9 @@ class ReconstructionParams:
     uniform_fraction: float = 0.01
     resample_threshold: float = 0.5
     resampler: str = "systematic"
+    settle_steps: int = 0
+    """The particle filter's settled regeneration (``ParticleFilter(settle_steps=...)``;
+    0: off, the default)."""
     filter: str = "particles"
     """``"particles"`` (default) or ``"grid"``: the exact grid filter (hours for a dataset)."""
     grid_cell: float = 0.005
@@ -189,7 +192,8 @@ def reconstruct_episode(frames: pd.DataFrame, scene: Scene, rng: np.random.Gener
         bandwidth=p.bandwidth, covariance_floor=p.covariance_floor, gmm={"kernel": p.kernel},
         likelihood_floor=p.likelihood_floor, jitter_cap=p.jitter_cap, n_moves=p.n_moves,
         uniform_fraction=p.uniform_fraction, resample_threshold=p.resample_threshold,
-        resampler=p.resampler, filter=p.filter, cell=p.grid_cell)
+        resampler=p.resampler, settle_steps=p.settle_steps, filter=p.filter,
+        cell=p.grid_cell)
     out = np.empty((n, 10))
     flags = np.zeros((n, 2), dtype=bool)
     nmodes = np.zeros(n, dtype=np.int64)
