@@ -133,7 +133,48 @@ def _false_belief_slow_contact():
     return truth, d, noise, len(before)
 
 
-def test_a_false_belief_found_by_a_slow_contact_with_the_jump_trigger():
+@pytest.fixture(scope="module")
+def false_belief_grid():
+    """The exact posterior at the end of the false-belief path (the same start box)."""
+    truth, d, noise, _ = _false_belief_slow_contact()
+    z = SCENE.sensation(truth)
+    g = GridFilter(SCENE, 0.005, init=_start_box(truth))
+    g.update(z[0])
+    for di, n, zi in zip(d, noise, z[1:], strict=True):
+        g.step(di, n, zi)
+    return g
+
+
+def _start_box(truth):
+    """A belief that is right at the path's first point: a 1 cm box there."""
+    from blindsearch.scene import Box
+
+    return Box(tuple(truth[0]), (0.01, 0.01, 0.01))
+
+
+def _false_belief_filters(g, **params):
+    """Each seed's particle filter at the end of the false-belief path (``params`` to the
+    tracker), and against the grid filter ``g``: the spread ratios, the distances of the
+    means and the means."""
+    truth, d, noise, _ = _false_belief_slow_contact()
+    z = SCENE.sensation(truth)
+    g_mean, g_spread = g.mean(), np.sqrt(np.trace(g.covariance()))
+    pfs, err, ratio, means = [], [], [], []
+    for seed in range(SEEDS):
+        tr = BeliefTracker(SCENE, 1000, np.random.default_rng(seed),
+                           init=_start_box(truth), **params)
+        tr.filter.update(z[0])
+        for di, n, zi in zip(d, noise, z[1:], strict=True):
+            tr.filter.step(di, n, zi)
+        pf = tr.filter
+        pfs.append(pf)
+        means.append(pf.mean())
+        err.append(np.linalg.norm(pf.mean() - g_mean))
+        ratio.append(np.sqrt(np.trace(pf.covariance())) / g_spread)
+    return pfs, np.array(ratio), np.array(err), np.array(means)
+
+
+def test_a_false_belief_found_by_a_slow_contact_with_the_jump_trigger(false_belief_grid):
     """The option the false-belief study measured (docs/belief.md, "The jump test"):
     regenerate once the last 10 steps favour "the hand jumped" 20 to 1. Against the exact
     grid filter from the same start box, whose posterior at the end is broad (the whole
@@ -141,32 +182,14 @@ def test_a_false_belief_found_by_a_slow_contact_with_the_jump_trigger():
     0.95-1.05, the mean a median 1.7 cm from the exact one (12 within 2 cm), the seeds'
     average 6 mm from it; at the defaults 0.39-1.06 (9 within 20 %) and 13.0 cm (none
     within 2 cm): the few re-drawn particles that happened to lie low became the belief."""
-    from blindsearch.scene import Box
-
-    truth, d, noise, _ = _false_belief_slow_contact()
-    init = Box(tuple(truth[0]), (0.01, 0.01, 0.01))
-    z = SCENE.sensation(truth)
-    g = GridFilter(SCENE, 0.005, init=init)
-    g.update(z[0])
-    for di, n, zi in zip(d, noise, z[1:], strict=True):
-        g.step(di, n, zi)
-    g_mean, g_spread = g.mean(), np.sqrt(np.trace(g.covariance()))
+    g = false_belief_grid
+    truth = _false_belief_slow_contact()[0]
+    g_spread = np.sqrt(np.trace(g.covariance()))
     assert g_spread > 0.1 and g.mass_within(truth[-1], 0.05) < 0.2  # broad: a real search
-    err, ratio, means, fired = [], [], [], 0
-    for seed in range(SEEDS):
-        tr = BeliefTracker(SCENE, 1000, np.random.default_rng(seed), init=init,
-                           jump_bayes_factor=20.0)
-        tr.filter.update(z[0])
-        for di, n, zi in zip(d, noise, z[1:], strict=True):
-            tr.filter.step(di, n, zi)
-        pf = tr.filter
-        fired += pf.n_jump > 0
-        assert pf.n_regenerate > 0  # by one trigger or the other
-        means.append(pf.mean())
-        err.append(np.linalg.norm(pf.mean() - g_mean))
-        ratio.append(np.sqrt(np.trace(pf.covariance())) / g_spread)
+    pfs, ratio, err, means = _false_belief_filters(g, jump_bayes_factor=20.0)
+    assert all(pf.n_regenerate > 0 for pf in pfs)  # by one trigger or the other
+    fired = sum(pf.n_jump > 0 for pf in pfs)
     assert fired >= SEEDS // 2, fired  # 8 of 10 (the predictive trigger in the others)
-    ratio, err = np.array(ratio), np.array(err)
     # As broad as the exact posterior: within 20 % in 9 of 10 seeds (20 of 20 measured);
     # at the default's 45 % that happens with probability 0.002.
     assert int(np.sum(np.abs(ratio - 1.0) < 0.2)) >= 9, ratio
@@ -174,38 +197,19 @@ def test_a_false_belief_found_by_a_slow_contact_with_the_jump_trigger():
     # Centred on it: a seed's mean within 2 cm in at least 3 of 10 (60 % measured; the
     # default: none of 20) and the seeds' average within 1.5 cm (unbiased).
     assert int(np.sum(err < 0.02)) >= 3, err
-    assert np.linalg.norm(np.mean(means, axis=0) - g_mean) < 0.015
+    assert np.linalg.norm(np.mean(means, axis=0) - g.mean()) < 0.015
 
 
-def test_a_false_belief_found_by_a_slow_contact_with_the_settled_regeneration():
+def test_a_false_belief_found_by_a_slow_contact_with_the_settled_regeneration(
+        false_belief_grid):
     """The same false belief and slow contact with ``settle_steps=3`` instead: after the
     contact has built up (the felt feature changed, then the sensation steady for 3 steps)
     the belief is regenerated once from the remembered history. Measured over 40 seeds (21
     Dec): spread ratio 0.94-1.10 (40 within 20 %), the mean a median 1.7 cm from the exact
     one (27 within 2 cm), the seeds' average 4 mm from it; one settle regeneration each."""
-    from blindsearch.scene import Box
-
-    truth, d, noise, _ = _false_belief_slow_contact()
-    init = Box(tuple(truth[0]), (0.01, 0.01, 0.01))
-    z = SCENE.sensation(truth)
-    g = GridFilter(SCENE, 0.005, init=init)
-    g.update(z[0])
-    for di, n, zi in zip(d, noise, z[1:], strict=True):
-        g.step(di, n, zi)
-    g_mean, g_spread = g.mean(), np.sqrt(np.trace(g.covariance()))
-    err, ratio, means = [], [], []
-    for seed in range(SEEDS):
-        tr = BeliefTracker(SCENE, 1000, np.random.default_rng(seed), init=init,
-                           settle_steps=3)
-        tr.filter.update(z[0])
-        for di, n, zi in zip(d, noise, z[1:], strict=True):
-            tr.filter.step(di, n, zi)
-        pf = tr.filter
-        assert pf.n_settle >= 1, seed
-        means.append(pf.mean())
-        err.append(np.linalg.norm(pf.mean() - g_mean))
-        ratio.append(np.sqrt(np.trace(pf.covariance())) / g_spread)
-    ratio, err = np.array(ratio), np.array(err)
+    g = false_belief_grid
+    pfs, ratio, err, means = _false_belief_filters(g, settle_steps=3)
+    assert all(pf.n_settle >= 1 for pf in pfs), [pf.n_settle for pf in pfs]
     # As broad as the exact posterior in 9 of 10 seeds (40 of 40 measured; the default's
     # 45 % passes with probability 0.002, as above).
     assert int(np.sum(np.abs(ratio - 1.0) < 0.2)) >= 9, ratio
@@ -213,7 +217,7 @@ def test_a_false_belief_found_by_a_slow_contact_with_the_settled_regeneration():
     # none of 20; at 68 % fewer than 3 of 10 has probability 0.002) and unbiased.
     assert int(np.sum(err < 0.02)) >= 3, err
     assert binom.cdf(2, SEEDS, 0.68) < 0.01
-    assert np.linalg.norm(np.mean(means, axis=0) - g_mean) < 0.015
+    assert np.linalg.norm(np.mean(means, axis=0) - g.mean()) < 0.015
 
 
 def test_the_settled_regeneration_keeps_a_belief_that_was_right():
@@ -246,13 +250,11 @@ def test_the_settled_regeneration_fires_once_a_feature_change_and_only_when_stea
 def _right_belief_after_slow_contact(seed, **params):
     """The part after the teleport from a belief that is right (the start box at its first
     point): the same slow contact and slide, with the jump trigger on (or ``params``)."""
-    from blindsearch.scene import Box
-
     truth, d, noise, k = _false_belief_slow_contact()
     truth, d, noise = truth[k:], d[k:], noise[k:]
     z = SCENE.sensation(truth)
     tr = BeliefTracker(SCENE, 1000, np.random.default_rng(seed),
-                       init=Box(tuple(truth[0]), (0.01, 0.01, 0.01)),
+                       init=_start_box(truth),
                        **(params or {"jump_bayes_factor": 20.0}))
     for di, n, zi in zip(d, noise, z[1:], strict=True):
         summary = tr.step(di, zi, noise_std=n)
