@@ -7,7 +7,8 @@ time budget. The filter runs as in any run, so the belief stays (nearly) right a
 near the model's floor: what a teleport run is once the belief has come back, where the
 "wandering" failures (a limit cycle of the policy along an edge) happen. Every model runs
 from the same starts with the same random streams (paired): run i of each model starts at
-start i, on seed ``SeedSequence(seed).spawn(runs)[i]``.
+start i (drawn from ``SeedSequence([seed, 1])``, row i) on the stream
+``SeedSequence(seed).spawn(runs)[i]``.
 
 Reported per model: goal reached, the Wilson 95 % interval, the median time of the runs
 that reached, the failures by cause; against the first model, the exact McNemar test of
@@ -39,7 +40,9 @@ def table_starts(scene: Any, runs: int, seed: int, inset: float = 0.02,
                  height: float = 0.01) -> np.ndarray:
     """(runs, 3) starts uniform over the table top, ``inset`` in from the rim, ``height``
     above it."""
-    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
+    # Its own root, apart from the runs' streams (SeedSequence(seed).spawn), and one row a
+    # run: a longer study starts with a shorter one's starts.
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))
     t = scene.table
     lo = np.asarray(t.center[:2]) - np.asarray(t.half[:2]) + inset
     hi = np.asarray(t.center[:2]) + np.asarray(t.half[:2]) - inset

@@ -28,6 +28,7 @@ def test_starts_are_over_the_table_top_inside_the_inset_and_reproducible():
     assert abs(int(np.sum(s[:, 0] > t.center[0])) - 250) < 4.5 * np.sqrt(125)
     np.testing.assert_array_equal(s, study.table_starts(scene, 500, seed=3))
     assert not np.array_equal(s, study.table_starts(scene, 500, seed=4))
+    np.testing.assert_array_equal(s[:20], study.table_starts(scene, 20, seed=3))
 
 
 def test_a_small_study_runs_every_model_from_the_same_starts(tmp_path):
