@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import collections
 import os
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -102,7 +103,8 @@ def main() -> None:
     t0 = time.time()
     # Run i of every model back to back, so a partial machine load hits them alike.
     jobs = [(j, i) for i in range(a.runs) for j in range(len(a.models))]
-    recs = Parallel(n_jobs=a.workers)(
+    # joblib's progress lines on a terminal, quiet otherwise.
+    recs = Parallel(n_jobs=a.workers, verbose=5 if sys.stderr.isatty() else 0)(
         delayed(one_run)(a.models[j], settle[j], starts[i].tolist(), seeds[i], a.arm,
                          a.budget) for j, i in jobs)
     runs: list[list[dict[str, Any]]] = [[] for _ in a.models]
