@@ -32,9 +32,18 @@ def add_jump_bayes_factor(parser: argparse.ArgumentParser) -> None:
 
 def add_settle_steps(parser: argparse.ArgumentParser) -> None:
     """``--settle-steps S`` (default 0, off), as ``belief``, ``rollout`` and ``evaluate``
-    take it:
-    ``ParticleFilter(settle_steps=S)`` at its default tolerance."""
+    take it: ``ParticleFilter(settle_steps=S)`` at its default tolerance."""
     parser.add_argument("--settle-steps", type=int, default=0, metavar="S",
                         help="also regenerate the belief once after each change of the felt "
                              "feature, when the sensation has been steady for S belief steps "
                              "(default 0: off; docs/belief.md, 'The settled regeneration')")
+
+
+def settle_steps(args: argparse.Namespace) -> int:
+    """``args.settle_steps``, checked: a negative value is bad input (exit 2 with one line;
+    an argparse type error would print the usage too)."""
+    from blindsearch.errors import BadInput
+
+    if args.settle_steps < 0:
+        raise BadInput(f"--settle-steps must be >= 0, got {args.settle_steps}")
+    return int(args.settle_steps)

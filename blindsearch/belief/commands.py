@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from blindsearch.argtypes import add_settle_steps
+from blindsearch.argtypes import add_settle_steps, settle_steps
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -48,13 +48,12 @@ def cmd_belief(args: argparse.Namespace) -> int:
             raise BadInput(f"--{name.replace('_', '-')} must be non-negative")
     if not args.bandwidth > 0:
         raise BadInput("--bandwidth must be positive")
-    if args.settle_steps < 0:
-        raise BadInput(f"--settle-steps must be >= 0, got {args.settle_steps}")
+    settle = settle_steps(args)
     df = reconstruct_dataset(args.dataset, args.out, n_particles=args.particles,
                              seed=args.seed, workers=args.workers, init=args.init,
                              bandwidth=args.bandwidth, motion_fraction=args.motion_fraction,
                              motion_diffusion=args.motion_diffusion, filter=args.filter,
-                             settle_steps=args.settle_steps)
+                             settle_steps=settle)
     n_ep = df["episode_index"].nunique() if len(df) else 0
     print(f"{args.out}: {len(df)} frames of {n_ep} episodes, {int(df['moving'].sum())} "
           f"triples; median |x̂ - x| {df['err'].median() * 100:.1f} cm", file=sys.stderr)

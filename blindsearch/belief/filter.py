@@ -705,8 +705,9 @@ class ParticleFilter:
         deterministic-mixture estimator). A belief that was right is concentrated where
         the pool's candidates are thin (a 1 cm blob gets two of the 10,000 spread over the
         table's contact shell, or none), and its "no jump" term, most of the posterior,
-        was lost with them: a right belief regenerated after a slow contact from the pool alone was
-        within 1 cm in 12 of 20 seeds (up to 32 cm off), with its own candidates in 20.
+        was lost with them: a right belief regenerated after a slow contact from the pool
+        alone was within 1 cm in 12 of 20 seeds (up to 32 cm off), with its own candidates
+        in 20.
         """
         m = self.regenerate_factor * self.n
         pool = feature_pool(self.scene, self.pool_cell)

@@ -6,7 +6,12 @@ import argparse
 import sys
 from pathlib import Path
 
-from blindsearch.argtypes import add_jump_bayes_factor, add_settle_steps, unit_or_keyword
+from blindsearch.argtypes import (
+    add_jump_bayes_factor,
+    add_settle_steps,
+    settle_steps,
+    unit_or_keyword,
+)
 from blindsearch.errors import BadInput
 
 CONTROLLERS = ("gmr", "gmr-plain", "greedy", "hybrid", "infogain", "coastal")
@@ -219,9 +224,7 @@ def cmd_rollout(args: argparse.Namespace) -> int:
                        f"{args.jump_bayes_factor}")
     if args.jump_bayes_factor:
         tracker_params["jump_bayes_factor"] = args.jump_bayes_factor
-    if args.settle_steps < 0:
-        raise BadInput(f"--settle-steps must be >= 0, got {args.settle_steps}")
-    if args.settle_steps:
+    if settle_steps(args):
         tracker_params["settle_steps"] = args.settle_steps
     if tracker_params:
         episode["tracker_params"] = tracker_params
