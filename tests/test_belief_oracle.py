@@ -205,18 +205,23 @@ def test_a_false_belief_found_by_a_slow_contact_with_the_settled_regeneration(
     """The same false belief and slow contact with ``settle_steps=3`` instead: after the
     contact has built up (the felt feature changed, then the sensation steady for 3 steps)
     the belief is regenerated once from the remembered history. Measured over 40 seeds (21
-    Dec): spread ratio 0.94-1.10 (40 within 20 %), the mean a median 1.7 cm from the exact
-    one (27 within 2 cm), the seeds' average 4 mm from it; one settle regeneration each."""
+    Dec): spread ratio 0.94-1.10 (40 within 20 %), the mean a median 1.8 cm from the exact
+    one (25 within 2 cm), the seeds' average 5 mm from it; one settle regeneration in 38
+    seeds, and in the other two none, the last of four regenerations by surprise having
+    come from the settled sensation already (``_settled``)."""
     g = false_belief_grid
     pfs, ratio, err, means = _false_belief_filters(g, settle_steps=3)
-    assert all(pf.n_settle >= 1 for pf in pfs), [pf.n_settle for pf in pfs]
+    assert all(pf.n_regenerate >= 1 for pf in pfs), [pf.n_regenerate for pf in pfs]
+    # A settle regeneration in at least 8 of 10 (38 of 40 measured; at 95 % fewer than 8
+    # has probability 0.012).
+    assert sum(pf.n_settle >= 1 for pf in pfs) >= 8, [pf.n_settle for pf in pfs]
     # As broad as the exact posterior in 9 of 10 seeds (40 of 40 measured; the default's
     # 45 % passes with probability 0.002, as above).
     assert int(np.sum(np.abs(ratio - 1.0) < 0.2)) >= 9, ratio
-    # Centred: a seed's mean within 2 cm in at least 3 of 10 (68 % measured, the default
-    # none of 20; at 68 % fewer than 3 of 10 has probability 0.002) and unbiased.
+    # Centred: a seed's mean within 2 cm in at least 3 of 10 (62 % measured, the default
+    # none of 20; at 62 % fewer than 3 of 10 has probability 0.009) and unbiased.
     assert int(np.sum(err < 0.02)) >= 3, err
-    assert binom.cdf(2, SEEDS, 0.68) < 0.01
+    assert binom.cdf(2, SEEDS, 0.62) < 0.01
     assert np.linalg.norm(np.mean(means, axis=0) - g.mean()) < 0.015
 
 
@@ -245,6 +250,31 @@ def test_the_settled_regeneration_fires_once_a_feature_change_and_only_when_stea
         ParticleFilter(SCENE, 100, np.random.default_rng(0), settle_steps=-1)
     with pytest.raises(ValueError, match="settle_tol"):
         ParticleFilter(SCENE, 100, np.random.default_rng(0), settle_steps=2, settle_tol=0.0)
+
+
+def test_the_settled_regeneration_is_not_repeated_after_a_contact_felt_at_once():
+    # A tracked hand meets the table between two frames (1 cm a frame): the contact is
+    # felt in full at once and surprises the belief, which is regenerated from that very
+    # sensation; once it has stayed steady, a settle regeneration would draw again from
+    # the same posterior, so none follows (5 of 5 seeds: one regeneration, none settled).
+    # The slow contact of the tests above still fires one.
+    from blindsearch.belief.filter import ParticleFilter
+    from blindsearch.belief.scripted import polyline
+
+    top = SCENE.table_top
+    path = np.vstack([polyline([0.0, 0.0, top + 0.06], [0.0, 0.0, top], step=0.01),
+                      polyline([0.0, 0.0, top], [0.06, 0.0, top], step=0.01)[1:]])
+    z = SCENE.sensation(path)
+    for seed in range(5):
+        pf = ParticleFilter(SCENE, 1000, np.random.default_rng(seed), settle_steps=3)
+        pf.update(z[0])
+        at = []
+        for i in range(1, len(path)):
+            pf.step(path[i] - path[i - 1], 0.0005, z[i])
+            at += [i] if pf.regenerated else []
+        assert len(at) == 1 and z[at[0]][2] > 0.99, (seed, at)  # at full contact
+        assert at[0] + 3 < len(path) - 1  # steady long enough to have fired
+        assert pf.n_settle == 0, seed
 
 
 def _right_belief_after_slow_contact(seed, **params):

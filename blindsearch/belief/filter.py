@@ -240,8 +240,10 @@ class ParticleFilter:
         it has settled, the regeneration weighs candidates from everywhere the touch now
         allows by the whole remembered history, which holds every step of the build-up.
         Its proposal includes the old particles (as the jump test's), so a belief that was
-        right is kept. At most one regeneration per feature change (docs/belief.md,
-        "The settled regeneration").
+        right is kept. At most one regeneration per feature change, and none when the
+        belief was already regenerated since the change from the settled sensation (a
+        contact felt in full at once surprises the belief: that regeneration is not
+        repeated; docs/belief.md, "The settled regeneration").
     settle_tol : float
         The largest change of a sensation entry a step that counts as settled (default
         0.02).
@@ -350,6 +352,9 @@ class ParticleFilter:
         self.n_settle = 0  # regenerations after a feature change settled (settle_steps)
         self._settle_pending = False
         self._recent_z: list[np.ndarray] = []  # the last settle_steps + 1 sensations
+        # The sensation of the last regeneration since the pending feature change (None:
+        # none since): a settled sensation it already regenerated from is not repeated.
+        self._settle_seen: np.ndarray | None = None
         self.log_evidence = 0.0
         self.predictive = 1.0
         self._recent_log_pred: list[float] = []  # since the last regeneration, the window's
@@ -544,6 +549,8 @@ class ParticleFilter:
             self.n_jump += jumped
             self.n_settle += settled
             self._regenerate(z, cloud=jumped or settled)
+            if self._settle_pending:
+                self._settle_seen = z.copy()
         else:
             if degenerate:
                 # Nobody explains the observation: the belief is wrong.
@@ -558,10 +565,18 @@ class ParticleFilter:
 
     def _settled(self, z: np.ndarray) -> bool:
         """Whether a feature change is pending and the sensation has now settled
-        (``settle_steps``); clears the pending change when it has."""
+        (``settle_steps``); clears the pending change when it has.
+
+        False as well (the change cleared) when the belief was already regenerated since
+        the change from this settled sensation (every entry within ``settle_tol``): a
+        change felt at once (a tracked hand at 10-20 frames a second meets the table
+        between two frames) surprises the belief at the step it happens, and that
+        regeneration already weighed the whole history against the settled sensation; a
+        second one, a few steps later, would draw again from the same posterior."""
         recent = self._recent_z
         if recent and int(np.argmax(z)) != int(np.argmax(recent[-1])):
             self._settle_pending = True
+            self._settle_seen = None
         recent.append(z.copy())
         del recent[:-(self.settle_steps + 1)]
         if not self._settle_pending or len(recent) <= self.settle_steps:
@@ -569,7 +584,8 @@ class ParticleFilter:
         if float(np.max(np.abs(np.diff(recent, axis=0)))) >= self.settle_tol:
             return False
         self._settle_pending = False
-        return True
+        seen = self._settle_seen
+        return seen is None or float(np.max(np.abs(z - seen))) >= self.settle_tol
 
     def _loglik(self, points: np.ndarray, z: np.ndarray) -> np.ndarray:
         """This step's log-likelihood: the touch model's, and the wall observation's."""
