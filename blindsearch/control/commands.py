@@ -224,8 +224,9 @@ def cmd_rollout(args: argparse.Namespace) -> int:
                        f"{args.jump_bayes_factor}")
     if args.jump_bayes_factor:
         tracker_params["jump_bayes_factor"] = args.jump_bayes_factor
-    if settle_steps(args):
-        tracker_params["settle_steps"] = args.settle_steps
+    settle = settle_steps(args)
+    if settle:
+        tracker_params["settle_steps"] = settle
     if tracker_params:
         episode["tracker_params"] = tracker_params
     table = run_rollouts(str(args.model) if args.model is not None else None,
