@@ -9,6 +9,11 @@ Run: ``python benchmarks/bench_models.py [--skip-fit] [--fit-triples 20000] [--k
 3. The full fit: synthetic triples (5 segments), K = 1..k_max per segment, 2 workers.
    The machine is shared: the load average before and after is printed, and the CPU
    seconds of the sweep's EM fits alongside the wall time.
+4. One EM fit on 7-D data, ours (:class:`blindsearch.models.em.WeightedGaussianMixture`)
+   against scikit-learn's ``GaussianMixture`` from the same k-means start, alternated:
+   a sweep's fits (one segment of standardised synthetic triples, K = 10 and 40) and a
+   final joint fit (all the triples, K = 160 from given parameters); CPU, iterations and
+   the largest parameter difference.
 
 BLAS is pinned to one thread in this process (and in the fit's workers).
 """
@@ -213,6 +218,67 @@ def bench_fit(n: int, k_max: int, workers: int, patience: int) -> dict:
             "restarts_s": s["restarts"], "final_em_s": s["final_em"]}
 
 
+def bench_em(n: int = 20_000, repeats: int = 3) -> dict:
+    """Section 4: our EM against scikit-learn's on the same data and start, alternated;
+    CPU of each (best of ``repeats``), the ratio, and the largest parameter difference."""
+    import warnings
+
+    from sklearn.mixture import GaussianMixture as SkGMM
+
+    from blindsearch.models.em import WeightedGaussianMixture
+    from blindsearch.models.fit import SEGMENTATIONS, training_matrix
+    from blindsearch.models.testing import synthetic_triples
+
+    df = synthetic_triples(n, np.random.default_rng(0))
+    X, keep, _ = training_matrix(df)
+    Z = (X - X.mean(axis=0)) / X.std(axis=0)
+    labels = np.asarray(SEGMENTATIONS["air+heading"](df)).astype(str)[keep]
+    seg = Z[labels == "table+x"]
+    k_final = 160
+    start = SkGMM(k_final, covariance_type="full", max_iter=1, random_state=0).fit(Z)
+    cases = [(f"one segment ({len(seg):,} triples), K = {k}, k-means start", seg,
+              dict(n_components=k, random_state=k), {}) for k in (10, 40)]
+    cases.append((f"final joint fit ({len(Z):,} triples), K = {k_final}, given start", Z,
+                  dict(n_components=k_final), dict(
+                      sk=dict(weights_init=start.weights_, means_init=start.means_,
+                              precisions_init=np.linalg.inv(start.covariances_)),
+                      ours=dict(weights_init=start.weights_, means_init=start.means_,
+                                covariances_init=start.covariances_))))
+    print("## 4. One EM fit on 7-D data: ours against scikit-learn's GaussianMixture, "
+          f"same start, alternated, best of {repeats}")
+    print("| fit | ours CPU s | scikit-learn CPU s | ratio | iterations (ours/sk) | "
+          "max parameter difference |")
+    print("| --- | ---: | ---: | ---: | --- | ---: |")
+    rows = []
+    for label, data, common, init in cases:
+        best = {"ours": np.inf, "sk": np.inf}
+        fitted = {}
+        for r in range(repeats):
+            for who in (("ours", "sk") if r % 2 == 0 else ("sk", "ours")):
+                kw = {**common, **init.get(who, {})}
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    c0 = time.process_time()
+                    if who == "ours":
+                        g = WeightedGaussianMixture(**kw).fit(data)
+                    else:
+                        g = SkGMM(covariance_type="full", **kw).fit(data)
+                    best[who] = min(best[who], time.process_time() - c0)
+                fitted[who] = g
+        a, b = fitted["ours"], fitted["sk"]
+        diff = max(float(np.abs(getattr(a, f) - getattr(b, f)).max())
+                   for f in ("weights_", "means_", "covariances_"))
+        ratio = best["sk"] / best["ours"]
+        print(f"| {label} | {best['ours']:.3f} | {best['sk']:.3f} | {ratio:.1f}x | "
+              f"{a.n_iter_}/{b.n_iter_} | {diff:.1e} |")
+        rows.append({"fit": label, "ours_s": best["ours"], "sk_s": best["sk"],
+                     "ratio": ratio, "n_iter": [a.n_iter_, b.n_iter_], "max_diff": diff})
+    print()
+    return {"rows": rows, "min_ratio": min(r["ratio"] for r in rows),
+            "max_diff": max(r["max_diff"] for r in rows),
+            "same_iterations": all(r["n_iter"][0] == r["n_iter"][1] for r in rows)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--skip-fit", action="store_true")
@@ -229,6 +295,8 @@ def main() -> None:
             model, label = k101_model()
             bench_single(model, label)
             bench_batch(model, label)
+        if not args.only_fit:
+            bench_em()
         if not args.skip_fit:
             fit = bench_fit(args.fit_triples, args.k_max, args.workers, args.patience)
             if args.json is not None:

@@ -123,8 +123,9 @@ BARS: dict[str, Bar] = {b.id: b for b in [
     Bar("fit_20k_triples_120s", "5", "policy fit: 20,000 triples, 5 segments, K = 1..40 "
         "each (BIC, patience 10), 2 workers, wall", "<=", 120, " s"),
     Bar("fit_default_30s", "20", "the same fit, the tighter bar", "<=", 30, " s"),
-    Bar("fit_em_share", "20", "the fit's EM is scikit-learn's GaussianMixture (the peer "
-        "itself): share of the fit's CPU spent in it"),
+    Bar("em_vs_sklearn", "20", "one EM fit on 7-D triples (K = 10 and 40 on a segment, K = "
+        "160 on all): CPU of scikit-learn's GaussianMixture over ours, same start, the "
+        "least of the three"),
     Bar("fit_scaling", "20", "fit wall against triples (2,000 to 100,000): growth exponent"),
     Bar("wam_vs_physics_floor", "20", "WAM control step (mj_step1 + impedance law + mj_step2) "
         "against raw mj_step, per step"),
@@ -452,6 +453,7 @@ def g_fit(quick: bool, log: Path) -> dict[str, Measured]:
     from benchmarks import bench_models as b
 
     with threadpool_limits(1), _output_to(log):
+        em = b.bench_em(4000 if quick else 20_000, 1 if quick else 3)
         fit = b.bench_fit(4000 if quick else 20_000, 10 if quick else 40, 2, 10)
         sizes = [2000, 5000] if quick else [2000, 5000, 20_000, 50_000, 100_000]
         fits = {n: (fit if n == fit["triples"] else b.bench_fit(n, fit["k_max"], 2, 10))
@@ -480,12 +482,11 @@ def g_fit(quick: bool, log: Path) -> dict[str, Measured]:
                                          judged=not quick),
         "fit_default_30s": Measured(fit["wall_s"], f"{fit['wall_s']:.1f} s", fsetting,
                                     judged=not quick),
-        "fit_em_share": Measured(
-            None, f"EM CPU in the sweep's workers {fit['sweep_em_cpu_s']:.1f} s; restarts "
-            f"and final EM {fit['restarts_s'] + fit['final_em_s']:.1f} s; of "
-            f"{fit['wall_s']:.1f} s wall on 2 workers",
-            "every EM is sklearn.mixture.GaussianMixture (full covariances): the peer is the "
-            "fit's own engine"),
+        "em_vs_sklearn": Measured(
+            em["min_ratio"], f"{em['min_ratio']:.1f}x", "; ".join(
+                f"{r['fit']}: {r['sk_s']:.2f}/{r['ours_s']:.2f} s" for r in em["rows"])
+            + f"; iterations {'the same' if em['same_iterations'] else 'differ'}, largest "
+            f"parameter difference {em['max_diff']:.0e}", judged=not quick),
         "fit_scaling": Measured(e, f"{e:.2f}", "wall s: " + ", ".join(
             f"{n}: {fits[n]['wall_s']:.1f}" for n in sizes)),
     }
@@ -790,7 +791,7 @@ GROUPS: dict[str, Group] = {g.name: g for g in [
           (0.5, 3), "belief step against particles"),
     Group("gmr", g_gmr, ("dcgmr_query_50us", "batched_gmr_3x_gmr"),
           (0.5, 1), "GMR queries vs the gmr package"),
-    Group("fit", g_fit, ("fit_20k_triples_120s", "fit_default_30s", "fit_em_share", "fit_scaling",
+    Group("fit", g_fit, ("fit_20k_triples_120s", "fit_default_30s", "em_vs_sklearn", "fit_scaling",
                          "fit_vs_baseline"),
           (1, 11), "the policy fit, its scaling"),
     Group("wam", g_wam, ("wam_vs_physics_floor",),

@@ -58,11 +58,11 @@ class DemoSettings:
     ``time_budget`` simulated seconds per run; ``record_particles`` particles kept per
     recorded belief step of a rollout (for its recording; 0 = none).
 
-    The data stages are the pipeline's own defaults, so the demo fits exactly
-    ``data/policy_model`` and its table shows the policy the README's results are about (a
-    smaller pipeline, 8 x 8 demonstrations at 500 particles, gave a weaker policy whose
-    table said the opposite of the full evaluation); 8 paired runs a controller is what
-    keeps the whole demo near 6 minutes on 2 cores.
+    The data stages are the pipeline's own defaults (``data/make_policy_model.sh``'s), so
+    the demo's table shows the pipeline the README's results are about (a smaller
+    pipeline, 8 x 8 demonstrations at 500 particles, gave a weaker policy whose table said
+    the opposite of the full evaluation); 8 paired runs a controller is what keeps the
+    whole demo near 5 minutes on 2 cores.
     """
 
     subjects: int = 15

@@ -6,10 +6,12 @@ The recipe of the paper (section V-B) and ``method.md`` section 5:
    default, ``"air+heading"``: off the table (the real sensation says air,
    ``s_air > 0.5``) vs on it, and on-table triples by the dominant horizontal direction of
    motion (+x, -x, +y, -y): 5 segments.
-2. In each segment, sweep K over a range with scikit-learn's ``GaussianMixture`` (full
-   covariances; in waves of increasing K, stopping ``patience`` K values past a clear
-   minimum), keep the whole BIC curve and pick the K of least BIC; then refit that K
-   from ``n_restarts_chosen`` independent seeds and keep the most likely. The
+2. In each segment, sweep K over a range with EM (full covariances;
+   :class:`~blindsearch.models.em.WeightedGaussianMixture`, scikit-learn's
+   ``GaussianMixture`` vectorised over the components; in waves of increasing K,
+   stopping ``patience`` K values past a clear minimum), keep the whole BIC curve and
+   pick the K of least BIC; then refit that K from ``n_restarts_chosen`` independent
+   seeds and keep the most likely. The
    (segment, K) fits are independent tasks run in worker processes with BLAS pinned
    to one thread (:func:`blindsearch.parallel.map_tasks`), heaviest first.
 3. **Concatenate** the chosen segment models, weights scaled by segment size, and use them
@@ -230,15 +232,15 @@ def _task_seed(seed: int, *path: int) -> int:
 
 def fit_em(Z: np.ndarray, k: int, n_init: int, max_iter: int, tol: float, reg_covar: float,
            random_state: int) -> dict[str, Any]:
-    """One scikit-learn EM fit (``n_init`` restarts); plain results for a worker to return."""
-    from sklearn.mixture import GaussianMixture as SkGMM
+    """One EM fit (``n_init`` k-means starts); plain results for a worker to return."""
+    from blindsearch.models.em import WeightedGaussianMixture
 
     t0, c0 = time.perf_counter(), time.process_time()
     with warnings.catch_warnings():
         # Non-convergence at max_iter is reported in the result, not as a warning per fit.
         warnings.simplefilter("ignore")
-        g = SkGMM(n_components=k, covariance_type="full", n_init=n_init, max_iter=max_iter,
-                  tol=tol, reg_covar=reg_covar, random_state=random_state).fit(Z)
+        g = WeightedGaussianMixture(k, n_init=n_init, max_iter=max_iter, tol=tol,
+                                    reg_covar=reg_covar, random_state=random_state).fit(Z)
     return {
         "k": k, "bic": float(g.bic(Z)), "log_likelihood": float(g.score(Z)),
         "converged": bool(g.converged_), "n_iter": int(g.n_iter_),
@@ -440,15 +442,15 @@ def fit_policy(triples: Any, *, u_feature: str = "H_upper",
     c0 = np.concatenate([p[2] for p in parts])
 
     t0 = time.perf_counter()
-    from sklearn.mixture import GaussianMixture as SkGMM
     from threadpoolctl import threadpool_limits
+
+    from blindsearch.models.em import WeightedGaussianMixture
 
     with threadpool_limits(1), warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        final = SkGMM(n_components=w0.size, covariance_type="full", weights_init=w0,
-                      means_init=m0, precisions_init=np.linalg.inv(c0),
-                      max_iter=final_max_iter, tol=final_tol, reg_covar=reg_covar,
-                      random_state=_task_seed(seed, 10**6)).fit(Z)
+        final = WeightedGaussianMixture(w0.size, weights_init=w0, means_init=m0,
+                                        covariances_init=c0, max_iter=final_max_iter,
+                                        tol=final_tol, reg_covar=reg_covar).fit(Z)
     t_final = time.perf_counter() - t0
 
     def to_original(w: np.ndarray, m: np.ndarray, c: np.ndarray) -> GaussianMixture:
