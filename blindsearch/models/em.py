@@ -17,9 +17,10 @@ improvement needs them). Here both steps are one matrix product each over the mo
   M-step, the same ``10 eps`` added to ``n_k``).
 
 The uncentred moments cost precision where a component is tight and far from the origin:
-the error of a covariance entry is about ``eps |x|^2``, against the ``reg_covar`` (1e-6)
-floor it is 1e-15 for standardised data, which is what the fit passes; the data are
-centred on their (weighted) mean first in any case. Far samples sit hundreds of nats below
+a covariance entry's rounding error is about ``eps |x|^2`` (1e-15 for standardised data,
+which is what the fit passes, against the 1e-6 ``reg_covar`` floor), a squared distance's
+``eps |x|^2 / sigma_min^2`` (1e-9 at that floor); the data are centred on their (weighted)
+mean first in any case. Far samples sit hundreds of nats below
 a component: the exponent is clipped 80 nats below each sample's best component before the
 ``exp`` (a responsibility below 1.8e-35 is kept at that; numpy's ``exp`` takes a ten times
 slower path on underflow), which moves the log-likelihood by less than ``K * 1.8e-35``
@@ -30,7 +31,11 @@ The initialisation is scikit-learn's ``init_params="kmeans"`` (``KMeans`` with
 M-step), and the stopping rule and ``bic`` are scikit-learn's, so from the same
 ``random_state`` the fit follows scikit-learn's EM to rounding (tests/test_models_em.py:
 the same iterations and parameters within 1e-8 on 7-D clusters; the benchmark
-``python -m benchmarks --only fit`` compares the two on the policy's triples).
+``python -m benchmarks --only fit`` compares the two on synthetic policy triples).
+
+The belief summary's EM (:mod:`blindsearch.belief.em`) is the same idea specialised to
+3-D: it runs at every belief step on a few hundred particles, where the closed-form 3 x 3
+inverse and the per-call overheads matter more than here.
 """
 
 from __future__ import annotations
