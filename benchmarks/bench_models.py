@@ -235,7 +235,9 @@ def bench_em(n: int = 20_000, repeats: int = 3) -> dict:
     labels = np.asarray(SEGMENTATIONS["air+heading"](df)).astype(str)[keep]
     seg = Z[labels == "table+x"]
     k_final = 160
-    start = SkGMM(k_final, covariance_type="full", max_iter=1, random_state=0).fit(Z)
+    with warnings.catch_warnings():  # one iteration: a start, not converged by design
+        warnings.simplefilter("ignore")
+        start = SkGMM(k_final, covariance_type="full", max_iter=1, random_state=0).fit(Z)
     cases = [(f"one segment ({len(seg):,} triples), K = {k}, k-means start", seg,
               dict(n_components=k, random_state=k), {}) for k in (10, 40)]
     cases.append((f"final joint fit ({len(Z):,} triples), K = {k_final}, given start", Z,
