@@ -156,3 +156,11 @@ def test_bad_input_is_refused_with_a_clear_message():
     with pytest.raises(BadInput, match="shapes"):
         WeightedGaussianMixture(2, weights_init=np.ones(3) / 3, means_init=X[:3],
                                 covariances_init=np.stack([np.eye(7)] * 3)).fit(X)
+
+
+def test_a_collapsed_component_is_named_in_the_error():
+    """Three distinct points repeated, K = 3, no regularisation: each component collapses
+    on one point and its covariance is singular."""
+    X = np.repeat(np.eye(3, 7), 20, axis=0)
+    with pytest.raises(ValueError, match="component 0 is not positive definite"):
+        WeightedGaussianMixture(3, reg_covar=0.0, random_state=0).fit(X)

@@ -45,6 +45,7 @@ import warnings
 import numpy as np
 
 from blindsearch.errors import BadInput
+from blindsearch.models.mixture import _cholesky_each
 
 LOG_2PI = float(np.log(2.0 * np.pi))
 _CLIP = -80.0  # nats below a sample's best component (see the module docstring)
@@ -77,15 +78,9 @@ def _mahalanobis_coef(means: np.ndarray, precisions: np.ndarray) -> np.ndarray:
 
 
 def _precisions(covariances: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Precisions and log-determinants of the covariances (Cholesky), or the error
-    scikit-learn raises for a covariance that is not positive definite."""
-    try:
-        chol = np.linalg.cholesky(covariances)
-    except np.linalg.LinAlgError:
-        raise ValueError("Fitting the mixture model failed because some components have "
-                         "ill-defined empirical covariance (for instance caused by "
-                         "singleton or collapsed samples). Try to decrease the number of "
-                         "components, or increase reg_covar.") from None
+    """Precisions and log-determinants of the covariances (Cholesky; a ValueError naming
+    the component whose covariance is not positive definite)."""
+    chol = _cholesky_each(covariances)
     d = covariances.shape[-1]
     inv_chol = np.linalg.solve(chol, np.broadcast_to(np.eye(d), covariances.shape))
     precisions = np.einsum("kca,kcb->kab", inv_chol, inv_chol)
@@ -266,8 +261,8 @@ class WeightedGaussianMixture:
         # centred as in the fit: the mixture's mean is the data's (weighted) mean
         center = self.weights_ @ self.means_
         FT = np.ascontiguousarray(monomials(np.asarray(X, float) - center).T)
-        return _logsumexp0(self._log_joint(FT, self.weights_, self.means_ - center,
-                                           self.covariances_))
+        lp = self._log_joint(FT, self.weights_, self.means_ - center, self.covariances_)
+        return _responsibilities(lp)[1]
 
     def score(self, X: np.ndarray, sample_weight: np.ndarray | None = None) -> float:
         """Mean (weighted) log-density of the samples."""
@@ -294,7 +289,3 @@ def _responsibilities(lp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     lp /= total
     return lp, np.log(total) + top
 
-
-def _logsumexp0(lp: np.ndarray) -> np.ndarray:
-    top = lp.max(axis=0)
-    return np.log(np.exp(np.maximum(lp - top, _CLIP)).sum(axis=0)) + top
