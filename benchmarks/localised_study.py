@@ -19,7 +19,7 @@ the resolved configuration, provenance) is written under ``--out``.
         [--runs 50] [--budget 60] [--arm point] [--seed 0] [--workers 2] [--out DIR]
 
 ``--settle-steps`` gives each model's filter its ``settle_steps`` (one value for all, or one
-per model): a model is best run with the filter it was reconstructed with.
+per model; default the filter's, 3): a model is best run with the filter it was reconstructed with.
 """
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ def one_run(model_dir: str, settle: int, start: list[float], seed: list[int], ar
     t0 = time.process_time()
     res = run_episode(ctrl, scene, np.asarray(start), rng, arm=arm, init="perfect",
                       time_budget=budget,
-                      tracker_params={"settle_steps": settle} if settle else None)
+                      tracker_params={"settle_steps": settle})
     s = res.summary
     return {"reached": bool(s["reached"]), "time": float(s["time"]),
             "distance": float(s["path_length"]), "failure": s["failure"],
@@ -77,6 +77,7 @@ def one_run(model_dir: str, settle: int, start: list[float], seed: list[int], ar
 def main() -> None:
     from joblib import Parallel, delayed
 
+    from blindsearch.belief.filter import DEFAULT_SETTLE_STEPS
     from blindsearch.outputs import write_json
     from blindsearch.provenance import stamp
     from blindsearch.scene import Scene
@@ -84,7 +85,7 @@ def main() -> None:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("models", nargs="+", help="policy model directories")
-    ap.add_argument("--settle-steps", default="0",
+    ap.add_argument("--settle-steps", default=str(DEFAULT_SETTLE_STEPS),
                     help="the filter's settle_steps: one value, or one per model")
     ap.add_argument("--runs", type=int, default=50)
     ap.add_argument("--budget", type=float, default=60.0, help="simulated seconds a run")

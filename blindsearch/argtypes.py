@@ -31,12 +31,17 @@ def add_jump_bayes_factor(parser: argparse.ArgumentParser) -> None:
 
 
 def add_settle_steps(parser: argparse.ArgumentParser) -> None:
-    """``--settle-steps S`` (default 0, off), as ``belief``, ``rollout`` and ``evaluate``
-    take it: ``ParticleFilter(settle_steps=S)`` at its default tolerance."""
-    parser.add_argument("--settle-steps", type=int, default=0, metavar="S",
-                        help="also regenerate the belief once after each change of the felt "
+    """``--settle-steps S`` (default :data:`~blindsearch.belief.filter.DEFAULT_SETTLE_STEPS`,
+    3; 0 off), as ``belief``, ``rollout`` and ``evaluate`` take it:
+    ``ParticleFilter(settle_steps=S)`` at its default tolerance."""
+    from blindsearch.belief.filter import DEFAULT_SETTLE_STEPS
+
+    parser.add_argument("--settle-steps", type=int, default=DEFAULT_SETTLE_STEPS,
+                        metavar="S",
+                        help="regenerate the belief once after each change of the felt "
                              "feature, when the sensation has been steady for S belief steps "
-                             "(default 0: off; docs/belief.md, 'The settled regeneration')")
+                             f"(default {DEFAULT_SETTLE_STEPS}; 0: off; docs/belief.md, 'The "
+                             "settled regeneration')")
 
 
 def settle_steps(args: argparse.Namespace) -> int:

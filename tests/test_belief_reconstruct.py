@@ -152,15 +152,28 @@ def test_cli(tiny_dataset, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "missing" in err and "--particles" in err
     assert not (tmp_path / "x.parquet").exists() and not (tmp_path / "y.parquet").exists()
-    # the settled regeneration: recorded in the config, and a bad value is bad input
+    # the settled regeneration: on by default (3), recorded in the config, off with 0,
+    # and a bad value is bad input
+    cfg = json.loads((tmp_path / "t.parquet.config.json").read_text())
+    assert cfg["params"]["settle_steps"] == 3
     s = tmp_path / "s.parquet"
     assert main(["belief", str(tiny_dataset), "--out", str(s), "--particles", "100",
-                 "--workers", "1", "--seed", "1", "--settle-steps", "3"]) == 0
+                 "--workers", "1", "--seed", "1", "--settle-steps", "0"]) == 0
     cfg = json.loads((tmp_path / "s.parquet.config.json").read_text())
-    assert cfg["params"]["settle_steps"] == 3
+    assert cfg["params"]["settle_steps"] == 0
+    assert not pd.read_parquet(s).equals(pd.read_parquet(out))  # another filter ran
     assert main(["belief", str(tiny_dataset), "--out", str(tmp_path / "z.parquet"),
                  "--settle-steps", "-1"]) == 2
     assert "--settle-steps" in capsys.readouterr().err and not (tmp_path / "z.parquet").exists()
+
+
+def test_a_config_from_before_the_settle_option_reads_back_without_it():
+    from blindsearch.belief.reconstruct import ReconstructionParams
+
+    d = ReconstructionParams().as_dict()
+    assert d["settle_steps"] == 3
+    del d["settle_steps"]  # what a triples config written before the option holds
+    assert ReconstructionParams.from_dict(d).settle_steps == 0
 
 
 def test_params_from_a_file_are_type_checked():

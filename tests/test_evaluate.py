@@ -340,12 +340,18 @@ def test_the_jump_option_is_recorded_only_when_on():
     assert EvaluationConfig.from_dict(off.to_dict()) == off
 
 
-def test_the_settle_option_is_recorded_only_when_on():
+def test_the_settle_option_is_on_by_default_and_old_plans_read_back_without_it():
+    from blindsearch.belief.filter import DEFAULT_SETTLE_STEPS
     from blindsearch.evaluate.plan import EvaluationConfig
     from blindsearch.evaluate.runner import _tracker_params
 
-    off, on = EvaluationConfig(), EvaluationConfig(settle_steps=3)
-    assert "settle_steps" not in off.to_dict() and off.digest() != on.digest()
+    on, off = EvaluationConfig(), EvaluationConfig(settle_steps=0)
+    assert on.settle_steps == DEFAULT_SETTLE_STEPS == 3
+    assert on.to_dict()["settle_steps"] == 3 and off.digest() != on.digest()
     assert EvaluationConfig.from_dict(on.to_dict()) == on
     assert _tracker_params(on.to_dict())["settle_steps"] == 3
-    assert "settle_steps" not in _tracker_params(off.to_dict())
+    # Off is left out of the plan, as every plan written before the option was: those
+    # read back (and --resume) as they ran, without it, and the tracker is told so.
+    assert "settle_steps" not in off.to_dict()
+    assert EvaluationConfig.from_dict(off.to_dict()) == off
+    assert _tracker_params(off.to_dict())["settle_steps"] == 0

@@ -39,6 +39,31 @@ def test_rollout_directory_layout_and_contents(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ro"]
 
 
+def test_the_rollout_config_says_which_filter_ran(tmp_path):
+    # The settled regeneration is the default (3) and is written even then, so a rollout's
+    # record names its filter whatever the default of the code that reads it.
+    for argv, want in (([], 3), (["--settle-steps", "0"], 0)):
+        out = tmp_path / f"s{want}"
+        assert main(["rollout", "--controller", "greedy", "--arm", "point", "--runs", "1",
+                     "--time-budget", "0.2", "--particles", "60", "--out", str(out),
+                     *argv]) == 0
+        cfg = json.loads((out / "config.json").read_text())
+        assert cfg["episode"]["tracker_params"]["settle_steps"] == want
+
+
+def test_the_synthetic_demonstrator_keeps_its_own_filter():
+    # The demonstrator's belief is a model of a person's, not the reconstruction's
+    # inference: the settled default does not reach it unless asked for.
+    from blindsearch.synth.belief import OwnBelief
+
+    region = SCENE.start_regions[0]
+    b = OwnBelief(SCENE, region.box, np.random.default_rng(0))
+    assert b._pf.settle_steps == 0
+    b = OwnBelief(SCENE, region.box, np.random.default_rng(0),
+                        filter_params={"settle_steps": 3})
+    assert b._pf.settle_steps == 3
+
+
 def test_runs_do_not_depend_on_the_number_of_workers(tmp_path):
     a = run_rollouts(None, "greedy", 2, tmp_path / "a", seed=9, workers=1, arm="point",
                      episode=FAST)

@@ -38,9 +38,9 @@ One step is :meth:`ParticleFilter.predict` then :meth:`ParticleFilter.update`:
    regenerates when the weight on particles descended from uniform re-draws grows by
    odds F within ``jump_window`` steps (a false belief found by a gradual contact), from
    a proposal that includes the old particles; an option too (docs/belief.md, "The jump
-   test"). ``settle_steps`` S > 0 regenerates once after each change of the felt feature,
-   when the sensation has been steady for S steps (the contact has finished building up),
-   from the same proposal; an option (docs/belief.md, "The settled regeneration").
+   test"). ``settle_steps`` S > 0 (default 3) regenerates once after each change of the
+   felt feature, when the sensation has been steady for S steps (the contact has finished
+   building up), from the same proposal (docs/belief.md, "The settled regeneration").
 4. When ESS = 1 / sum w^2 falls below ``resample_threshold * N`` (default N/2) the
    particles are resampled (systematic by default; any
    :mod:`blindsearch.belief.resampling` scheme or callable) and moved: ``n_moves``
@@ -72,6 +72,14 @@ _NEVER = np.iinfo(np.int64).min // 2
 """The re-draw step of a particle that was never re-drawn."""
 CLOUD_SIGMA = 0.005
 """Kernel sd (m) of the old particles' share of a jump-test regeneration's proposal."""
+DEFAULT_SETTLE_STEPS = 3
+"""The settled regeneration's wait (steps of a steady sensation after a change of the felt
+feature): the default of the particle filter and of every command that runs one (``belief``,
+``rollout``, ``evaluate``, the demo; 0 turns it off). Chosen over four reconstruction draws
+of each pipeline (docs/belief.md, "The settled regeneration", "Four draws of each
+pipeline"): the belief back after more teleports, one model for both (209 against 187 of
+220), the learned policy better from a perfect belief on the table top draw for draw, the
+same from uniform starts; for 1.05-1.3x the reconstruction's time."""
 
 
 def jump_factor_ok(factor: float) -> bool:
@@ -233,12 +241,13 @@ class ParticleFilter:
         Also regenerate once after every change of the felt feature (the argmax of the
         sensation: air, surface, edge, corner), as soon as the sensation has settled: no
         entry has changed by more than ``settle_tol`` a step over the last
-        ``settle_steps`` steps (default 0: off, the filter as it was before the option,
-        bit for bit). A contact that builds up over several steps (an arm slowing onto the
-        table) is surprising as a whole but at no single step, and the resamplings while it
-        builds keep the few particles that happened to lie where it was first felt; once
-        it has settled, the regeneration weighs candidates from everywhere the touch now
-        allows by the whole remembered history, which holds every step of the build-up.
+        ``settle_steps`` steps (default :data:`DEFAULT_SETTLE_STEPS`, 3; 0 turns it off:
+        the filter as it was before the option, bit for bit). A contact that builds up
+        over several steps (an arm slowing onto the table) is surprising as a whole but at
+        no single step, and the resamplings while it builds keep the few particles that
+        happened to lie where it was first felt; once it has settled, the regeneration
+        weighs candidates from everywhere the touch now allows by the whole remembered
+        history, which holds every step of the build-up.
         Its proposal includes the old particles (as the jump test's), so a belief that was
         right is kept. At most one regeneration per feature change, and none when the
         belief was already regenerated since the change from the settled sensation (a
@@ -266,8 +275,9 @@ class ParticleFilter:
                  history: int = 400, history_spacing: float = 0.005, move_history: int = 0,
                  regenerate_threshold: float = 0.25, regenerate_factor: int = 10,
                  regenerate_window: int = 1, jump_bayes_factor: float = 0.0,
-                 jump_window: int = 10, settle_steps: int = 0, settle_tol: float = 0.02,
-                 pool_cell: float = 0.0025, bound_tolerance: float = WALL_TOLERANCE):
+                 jump_window: int = 10, settle_steps: int = DEFAULT_SETTLE_STEPS,
+                 settle_tol: float = 0.02, pool_cell: float = 0.0025,
+                 bound_tolerance: float = WALL_TOLERANCE):
         if n_particles < 2:
             raise ValueError("n_particles must be at least 2")
         if kernel not in KERNELS:

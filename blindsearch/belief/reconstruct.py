@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from blindsearch.belief.filter import DEFAULT_SETTLE_STEPS
 from blindsearch.belief.gmm import DEFAULT_KERNEL
 from blindsearch.belief.models import HUMAN_MOTION, MotionModel
 from blindsearch.belief.tracker import FILTERS, BeliefTracker
@@ -86,9 +87,9 @@ class ReconstructionParams:
     uniform_fraction: float = 0.01
     resample_threshold: float = 0.5
     resampler: str = "systematic"
-    settle_steps: int = 0
+    settle_steps: int = DEFAULT_SETTLE_STEPS
     """The particle filter's settled regeneration (``ParticleFilter(settle_steps=...)``;
-    0: off, the default)."""
+    default 3, 0: off). A config written without it (before the option) read back as 0."""
     filter: str = "particles"
     """``"particles"`` (default) or ``"grid"``: the exact grid filter (hours for a dataset)."""
     grid_cell: float = 0.005
@@ -119,7 +120,8 @@ class ReconstructionParams:
         if data.get("filter", "particles") not in FILTERS:
             raise BadInput(f"unknown filter {data['filter']!r} (known: {', '.join(FILTERS)})",
                            source, "field 'params.filter'")
-        return cls(**data)
+        # A config from before the option ran without it (its default then).
+        return cls(**{"settle_steps": 0, **data})
 
 
 def _directions(pos: np.ndarray, t: np.ndarray, window: float, still_speed: float

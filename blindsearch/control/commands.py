@@ -224,9 +224,8 @@ def cmd_rollout(args: argparse.Namespace) -> int:
                        f"{args.jump_bayes_factor}")
     if args.jump_bayes_factor:
         tracker_params["jump_bayes_factor"] = args.jump_bayes_factor
-    settle = settle_steps(args)
-    if settle:
-        tracker_params["settle_steps"] = settle
+    # Always written: a rollout's record says which filter ran (the default changed).
+    tracker_params["settle_steps"] = settle_steps(args)
     if tracker_params:
         episode["tracker_params"] = tracker_params
     table = run_rollouts(str(args.model) if args.model is not None else None,

@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from blindsearch.belief.filter import jump_factor_ok
+from blindsearch.belief.filter import DEFAULT_SETTLE_STEPS, jump_factor_ok
 from blindsearch.control.loop import ROBOT_SUMMARY_HOLD
 from blindsearch.errors import BadInput
 from blindsearch.scene import Scene
@@ -87,7 +87,7 @@ class EvaluationConfig:
     belief_every: int = 2
     summary_hold: int = ROBOT_SUMMARY_HOLD
     jump_bayes_factor: float = 0.0
-    settle_steps: int = 0
+    settle_steps: int = DEFAULT_SETTLE_STEPS
     scene: dict[str, Any] = field(default_factory=lambda: Scene.default().to_dict())
 
     def __post_init__(self) -> None:
@@ -146,7 +146,9 @@ class EvaluationConfig:
             # before the option stay what they were (and --resume keeps working on them)
             del d["jump_bayes_factor"]
         if not self.settle_steps:
-            del d["settle_steps"]  # the same
+            # the same: 0 was the default until the settled regeneration became it, and a
+            # plan without the key is read back as 0 (from_dict)
+            del d["settle_steps"]
         return d
 
     @classmethod
@@ -154,6 +156,7 @@ class EvaluationConfig:
         d = dict(d)
         d["controllers"] = tuple(d["controllers"])
         d.setdefault("summary_hold", 0)  # plans written before the hold refit every step
+        d.setdefault("settle_steps", 0)  # and before the settled regeneration, none
         return cls(**d)
 
     def digest(self) -> str:

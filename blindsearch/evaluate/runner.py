@@ -54,8 +54,8 @@ def _tracker_params(cfg: dict[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {"summary_hold": cfg.get("summary_hold", 0)}
     if cfg.get("jump_bayes_factor"):
         out["jump_bayes_factor"] = float(cfg["jump_bayes_factor"])
-    if cfg.get("settle_steps"):
-        out["settle_steps"] = int(cfg["settle_steps"])
+    # A plan without the key ran without the settled regeneration (to_dict leaves 0 out).
+    out["settle_steps"] = int(cfg.get("settle_steps", 0))
     return out
 
 

@@ -125,7 +125,11 @@ class OwnBelief:
         # lost belief uniform over the air (x̂ anywhere, the hand descending forever).
         # Recovery comes from sensor resetting and from re-seeding after a total
         # degeneracy (both near the last belief) instead.
-        fp = {"uniform_fraction": 0.0, **dict(filter_params or {})}
+        # Nor the settled regeneration (the filters' default): this filter is a model of a
+        # person's belief, which the demonstrations record; the reconstruction's inference
+        # is another matter, and the evidence for the settled default (docs/belief.md) was
+        # measured on demonstrations made without it.
+        fp = {"uniform_fraction": 0.0, "settle_steps": 0, **dict(filter_params or {})}
         if backend == "filter":
             self._pf = ParticleFilter(scene, n_particles, rng, init=init, **fp)
             self._tracker = None
