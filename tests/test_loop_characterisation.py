@@ -22,13 +22,15 @@ import loop_characterisation as lc
 import numpy as np
 import pytest
 
-PINNED = "3f928d9"
-"""The robot's tracker holding its belief summary between refits (#20): a deliberate change
-of every closed-loop trajectory (measured: the closed-loop rates within their intervals).
-Before it, 3e4927d (the belief's regeneration from the motion history, #16, and the policy
-model refitted with it), and before that 85e91b6 (the last commit before the reflex layer,
-GMRController's guards and the old run_episode), which the reflex layer and the loop's
-decomposition matched bit for bit."""
+PINNED = "d031837"
+"""The settled regeneration as the filter's default and data/policy_model refitted with it
+(#16): a deliberate change of every closed-loop trajectory (docs/belief.md, "The settled
+regeneration"). Before it, 3f928d9 (the robot's tracker holding its belief summary between
+refits, #20; measured: the closed-loop rates within their intervals), 3e4927d (the
+belief's regeneration from the motion history, #16, and the policy model refitted with it),
+and before that 85e91b6 (the last commit before the reflex layer, GMRController's guards
+and the old run_episode), which the reflex layer and the loop's decomposition matched bit
+for bit."""
 
 REPO = Path(__file__).resolve().parents[1]
 
