@@ -19,7 +19,8 @@ the resolved configuration, provenance) is written under ``--out``.
         [--runs 50] [--budget 60] [--arm point] [--seed 0] [--workers 2] [--out DIR]
 
 ``--settle-steps`` gives each model's filter its ``settle_steps`` (one value for all, or one
-per model; default the filter's, 3): a model is best run with the filter it was reconstructed with.
+per model; default the filter's, 3): a model is best run with the filter it was
+reconstructed with.
 """
 
 from __future__ import annotations

@@ -239,7 +239,7 @@ def test_descend_after_feeling_nothing_over_the_table():
 def test_return_to_the_table_when_believed_beside_it_below_the_top():
     """x̂ beside the table and below its top: the policy (straight down) would take the tip
     to the floor; the reflex heads for the goal's centre instead. Over the table, or beside
-    it at the top's height, the policy acts."""
+    it above the band the default ``above`` adds (5 cm over the top), the policy acts."""
     down = np.array([0.0, 0.0, -1.0])
     model = _one_component_policy(down)
     c = make_controller("gmr", model=model, scene=SCENE)
@@ -250,7 +250,7 @@ def test_return_to_the_table_when_believed_beside_it_below_the_top():
     np.testing.assert_allclose(v / np.linalg.norm(v), want / np.linalg.norm(want), atol=1e-9)
     assert c.mode == "return" and c.reflex_stats()["return"]["activations"] == 1
     for x in (np.array([0.0, 0.0, TOP - 0.03]),  # over the footprint (under the table)
-              np.array([0.02, SCENE.table.lo[1] - 0.05, TOP + 0.01])):  # beside, high
+              np.array([0.02, SCENE.table.lo[1] - 0.05, TOP + 0.06])):  # beside, high
         v = c.velocity(FakeSummary(x_hat=x), np.zeros(3))
         np.testing.assert_allclose(v / np.linalg.norm(v), down, atol=1e-9)
         assert c.mode == "gmr"
@@ -264,9 +264,10 @@ def test_return_to_the_table_when_believed_beside_it_below_the_top():
 def test_return_margin_and_hysteresis():
     """It starts 1 cm beyond the footprint (a tip touching the side face is not beside the
     table) and holds until x̂ is back over the footprint or above the top, so a belief
-    wandering along a threshold does not switch it on and off."""
+    wandering along a threshold does not switch it on and off. (The region below the top
+    alone: ``above=0``; the band over it is the next test's.)"""
     c = make_controller("gmr", model=_one_component_policy(np.array([0.0, 0.0, -1.0])),
-                        scene=SCENE, reflexes=["return"])
+                        scene=SCENE, reflexes=[{"name": "return", "above": 0.0}])
     c.reset(np.random.default_rng(0))
     lo_y = SCENE.table.lo[1]
 
@@ -287,6 +288,44 @@ def test_return_margin_and_hysteresis():
     with pytest.raises(BadInput, match="margin"):
         make_controller("gmr", model=_one_component_policy(np.zeros(3) + [0, 0, -1]),
                         scene=SCENE, reflexes=[{"name": "return", "margin": -0.01}])
+
+
+def test_return_above_widens_the_region_level_with_the_top():
+    """By default (``above`` 5 cm) the band beside the table up to ``above`` over its top
+    counts too, from ``far`` (4 cm) beyond the footprint (a tip that slid off an edge into
+    the air); off (0) it does not, and the original region is the same either way."""
+    def controller(**settings):
+        c = make_controller("gmr", model=_one_component_policy(np.array([0.0, 0.0, -1.0])),
+                            scene=SCENE, reflexes=[{"name": "return", **settings}])
+        c.reset(np.random.default_rng(0))
+        return c
+
+    hi_x = SCENE.table.hi[0]
+
+    def mode_at(c, x_out, z):
+        x_hat = np.array([hi_x + x_out, 0.1, z])
+        v = c.velocity(FakeSummary(x_hat=x_hat), np.zeros(3))
+        if c.mode == "return":  # towards the goal's centre, at the speed law's speed
+            d = SCENE.goal_center - x_hat
+            np.testing.assert_allclose(v / np.linalg.norm(v), d / np.linalg.norm(d))
+        return c.mode
+
+    off, on = controller(above=0.0), controller()
+    assert mode_at(off, 0.10, TOP + 0.01) == "gmr"  # the default: not in its region
+    assert mode_at(on, 0.10, TOP + 0.01) == "return"
+    assert mode_at(on, 0.02, TOP + 0.04) == "return"  # holds: still beside, under 5 cm
+    assert mode_at(on, 0.02, TOP + 0.06) == "gmr"  # above the band: released
+    assert mode_at(on, 0.02, TOP + 0.01) == "gmr"  # within 4 cm of the edge: not started
+    assert mode_at(on, 0.10, TOP + 0.06) == "gmr"  # above the band
+    assert mode_at(on, 0.015, TOP - 0.03) == "return"  # the original region, as before
+    assert mode_at(on, -0.01, TOP - 0.03) == "gmr"  # over the footprint: released
+    assert on.reflex_stats()["return"]["activations"] == 2
+    # A recorded configuration builds the same reflex again.
+    (r,) = make_reflexes([on.reflexes[0].config()], SCENE)
+    assert r.config() == {"name": "return", "below": 0.01, "margin": 0.01, "above": 0.05,
+                          "far": 0.04}
+    with pytest.raises(BadInput, match="above"):
+        controller(above=-0.01)
 
 
 # ------------------------------------------------------------------------ the layer

@@ -65,6 +65,9 @@ def add_reflex_arguments(p: argparse.ArgumentParser) -> None:
                    help="descend: after S seconds without touching anything while x̂ is "
                         "over the table, go straight down until touching (default 5; 0: no "
                         "descend reflex)")
+    g.add_argument("--return-above", type=float, default=None, metavar="H",
+                   help="return: also when x̂ is more than 4 cm beside the table and less "
+                        "than H metres over its top (a tip that slid off an edge; 0: not)")
     g.add_argument("--no-return", action="store_true",
                    help="no return reflex (heading for the goal when x̂ is beside the "
                         "table and below its top)")
@@ -86,7 +89,7 @@ def reflexes_from_args(args: argparse.Namespace, controller: str) -> list[dict]:
         "blocked": {"after": args.blocked_after, "hold": args.blocked_hold,
                     "on_top": False if args.fallback_at_centre else None},
         "descend": {"after": args.air_after},
-        "return": {},
+        "return": {"above": args.return_above},
     }
     off = {"lift": args.lift_after == 0 and args.wall_after == 0,
            "blocked": args.blocked_after == 0, "descend": args.air_after == 0,

@@ -295,15 +295,29 @@ class Return(Reflex):
     there the goal lies inwards, onto the side face (felt; then ``lift`` takes the tip
     over the rim), not down beside the table to the workspace floor, where nothing is
     felt and the belief was lost in 4 of 7 failed WAM runs. The margin (1 cm, the contact
-    distance) keeps a tip touching the side face from counting as beside the table."""
+    distance) keeps a tip touching the side face from counting as beside the table.
+
+    ``above`` (default 5 cm; 0: off) widens the region upwards: x̂ more than ``far`` (4 cm)
+    beyond the footprint and less than ``above`` over the top counts too, until x̂ is over
+    the footprint or ``above`` over the top. That band (a tip that slid off an edge into
+    the air, level with the top) is where the demonstrations have no direction to teach:
+    of the training triples with x̂ from 1 cm under to 5 cm over the top and more than 4 cm
+    beyond the footprint, the mean inward heading is 0.00 (330 triples; within 2 cm of the
+    edge, where the demonstrators step back, +0.27), and the learned policy hovered there
+    with a right belief until the belief spread and was lost (docs/control.md, "Beside the
+    table, level with its top"). It stays under the side start regions (5.5 cm and more
+    over the top), so an approach from beside the table is the policy's.
+    """
 
     name = "return"
 
-    def __init__(self, scene: Scene, below: float = 0.01, margin: float = 0.01) -> None:
+    def __init__(self, scene: Scene, below: float = 0.01, margin: float = 0.01,
+                 above: float = 0.05, far: float = 0.04) -> None:
         super().__init__(scene)
-        if not (below >= 0 and margin >= 0):
-            raise ValueError("return: below and margin must be >= 0")
+        if not (below >= 0 and margin >= 0 and above >= 0 and far >= 0):
+            raise ValueError("return: below, margin, above and far must be >= 0")
         self.below, self.margin = float(below), float(margin)
+        self.above, self.far = float(above), float(far)
         self.goal = scene.goal_center
         self.reset()
 
@@ -315,18 +329,22 @@ class Return(Reflex):
         return (off_footprint(self.scene, x_hat, margin)
                 and x_hat[2] < self.scene.table_top - below)
 
+    def _in_region(self, x_hat: np.ndarray) -> bool:
+        if self._on:  # until over the footprint or above the region's top
+            return self._beside_and_low(x_hat, 0.0, -self.above)
+        return (self._beside_and_low(x_hat, self.margin, self.below)
+                or (self.above > 0 and self._beside_and_low(x_hat, self.far, -self.above)))
+
     def propose(self, t: float, x_hat: np.ndarray) -> np.ndarray | None:
-        if self._on:
-            low = self._beside_and_low(x_hat, 0.0, 0.0)
-        else:
-            low = self._beside_and_low(x_hat, self.margin, self.below)
+        low = self._in_region(x_hat)
         if low and not self._on:
             self.activations += 1
         self._on = low
         return self.goal - x_hat if low else None
 
     def config(self) -> dict[str, Any]:
-        return {"name": self.name, "below": self.below, "margin": self.margin}
+        return {"name": self.name, "below": self.below, "margin": self.margin,
+                "above": self.above, "far": self.far}
 
 
 REFLEXES: dict[str, type[Reflex]] = {r.name: r for r in (Lift, Blocked, Descend, Return)}
