@@ -18,22 +18,25 @@ import numpy as np
 MODEL = Path(__file__).resolve().parents[1] / "data" / "policy_model"
 
 #: name -> run: controller, arm, start (region or point), seed, time budget (s), and optional
-#: initial belief and teleport (``Teleport`` keywords). Chosen from a survey of seeds 0-3 of
+#: initial belief and teleport (``Teleport`` keywords). Chosen from a survey of seeds 0-2 of
 #: every region on both arms with the learned model so that together they exercise every
-#: reflex: blocked, the lifts and the wall lift (wam left 0), the air descent and the
-#: return (point front 1), and the paper's false-belief experiment (a teleport once
-#: localised, the recovery particles, the reflexes after it). Re-chosen on 3f928d9 (the
-#: robot's tracker holding its summary), whose trajectories no longer took the earlier
-#: choices (point left 1, wam left 2) to the blocked and lift reflexes.
+#: reflex: blocked (point right 0), the lifts and the wall lifts, the air descent and the
+#: return (point right 1; wam right 1 the lifts and descents on the arm), and the paper's
+#: false-belief experiment (a teleport once localised, the recovery particles, the
+#: reflexes after it). Re-chosen on b90c289 (the return reflex's band level with the top,
+#: which takes the tip back before the arm's reach or a side face stops it on the earlier
+#: choices, point front 1 and wam left 0) and before that on 3f928d9.
 SCENARIOS: dict[str, dict] = {
-    "gmr-point-front-1": {"controller": "gmr", "arm": "point", "start": "front", "seed": 1,
+    "gmr-point-right-0": {"controller": "gmr", "arm": "point", "start": "right", "seed": 0,
+                          "budget": 30.0},
+    "gmr-point-right-1": {"controller": "gmr", "arm": "point", "start": "right", "seed": 1,
                           "budget": 30.0},
     "gmr-point-teleport": {"controller": "gmr", "arm": "point", "start": [-0.2, 0.25, 0.05],
                            "seed": 0, "budget": 15.0, "init": "perfect",
                            "teleport": {"target": (-0.15, -0.25, 0.10), "below": 0.01,
                                         "min_time": 1.0}},
-    "gmr-wam-left-0": {"controller": "gmr", "arm": "wam", "start": "left", "seed": 0,
-                       "budget": 20.0},
+    "gmr-wam-right-1": {"controller": "gmr", "arm": "wam", "start": "right", "seed": 1,
+                        "budget": 20.0},
 }
 
 #: Trajectory columns compared bit for bit (and the mode and the policy's weights).

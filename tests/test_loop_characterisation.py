@@ -22,10 +22,12 @@ import loop_characterisation as lc
 import numpy as np
 import pytest
 
-PINNED = "d031837"
-"""The settled regeneration as the filter's default and data/policy_model refitted with it
-(#16): a deliberate change of every closed-loop trajectory (docs/belief.md, "The settled
-regeneration"). Before it, 3f928d9 (the robot's tracker holding its belief summary between
+PINNED = "b90c289"
+"""The return reflex's band level with the table's top (``Return(above=0.05)``, #16): a
+deliberate change of the trajectories that enter it (docs/control.md, "Beside the table,
+level with its top"). Before it, d031837 (the settled regeneration as the filter's default
+and data/policy_model refitted with it, #16: every closed-loop trajectory; docs/belief.md,
+"The settled regeneration"), 3f928d9 (the robot's tracker holding its belief summary between
 refits, #20; measured: the closed-loop rates within their intervals), 3e4927d (the
 belief's regeneration from the motion history, #16, and the policy model refitted with it),
 and before that 85e91b6 (the last commit before the reflex layer, GMRController's guards

@@ -305,8 +305,10 @@ class Return(Reflex):
     beyond the footprint, the mean inward heading is 0.00 (330 triples; within 2 cm of the
     edge, where the demonstrators step back, +0.27), and the learned policy hovered there
     with a right belief until the belief spread and was lost (docs/control.md, "Beside the
-    table, level with its top"). It stays under the side start regions (5.5 cm and more
-    over the top), so an approach from beside the table is the policy's.
+    table, level with its top"). The side start regions lie above it (5.5 cm and more over
+    the top): an approach from one that comes down into the band while still beside the
+    table is sent inwards (on the WAM from the left region, seeds 0-2, once each; all
+    three reached).
     """
 
     name = "return"
