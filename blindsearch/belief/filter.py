@@ -79,7 +79,7 @@ feature): the default of the particle filter and of every command that runs one 
 of each pipeline (docs/belief.md, "The settled regeneration", "Four draws of each
 pipeline"): the belief back after more teleports, one model for both (209 against 187 of
 220), the learned policy better from a perfect belief on the table top draw for draw, the
-same from uniform starts; for 1.05-1.3x the reconstruction's time."""
+same from uniform starts; for 1.05-1.36x the reconstruction's time."""
 
 
 def jump_factor_ok(factor: float) -> bool:

@@ -70,7 +70,7 @@ def add_reflex_arguments(p: argparse.ArgumentParser) -> None:
                         "than H metres over its top (a tip that slid off an edge; 0: not)")
     g.add_argument("--no-return", action="store_true",
                    help="no return reflex (heading for the goal when x̂ is beside the "
-                        "table and below its top)")
+                        "table, below its top or, more than 4 cm out, level with it)")
 
 
 def reflexes_from_args(args: argparse.Namespace, controller: str) -> list[dict]:
@@ -229,8 +229,7 @@ def cmd_rollout(args: argparse.Namespace) -> int:
         tracker_params["jump_bayes_factor"] = args.jump_bayes_factor
     # Always written: a rollout's record says which filter ran (the default changed).
     tracker_params["settle_steps"] = settle_steps(args)
-    if tracker_params:
-        episode["tracker_params"] = tracker_params
+    episode["tracker_params"] = tracker_params
     table = run_rollouts(str(args.model) if args.model is not None else None,
                          args.controller, args.runs, args.out, scene=scene,
                          start_region=args.start_region, start=args.start, teleport=teleport,
